@@ -1,0 +1,43 @@
+cmake_minimum_required(VERSION 3.22)
+project(dualgrid VERSION 0.1.0 LANGUAGES CXX)
+
+# Never force a build type: the Makefile passes one; a bare cmake call gets RelWithDebInfo.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(DG_BUILD_TESTS "Build the unit and integration tests" ON)
+option(DG_WERROR "Treat compiler warnings as errors" OFF)
+option(DG_ASAN "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(DG_TSAN "Build with ThreadSanitizer" OFF)
+option(DG_BENCH "Build benchmarks and optional peer comparisons (Open3D, PCL)" OFF)
+set(DG_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
+    "Folder with the real datasets (kitti-06-stereo-51, 7scenes-redkitchen-500, ...); tests skip when absent")
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/lib)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_program(DG_CCACHE ccache)
+if(DG_CCACHE)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${DG_CCACHE})
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+include(DgTargets)
+include(DgDependencies)
+
+add_subdirectory(core)
+add_subdirectory(io)
+add_subdirectory(tracking)
+add_subdirectory(mapping)
+add_subdirectory(optimization)
+add_subdirectory(eval)
+add_subdirectory(app)
+if(DG_BENCH)
+  add_subdirectory(bench)
+endif()
+if(DG_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,88 @@
+// dualgrid: the command-line entry point. Bad input ends with one line on stderr and a non-zero
+// exit code (commands.h); nothing here prints a stack trace.
+
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "app/commands.h"
+#include "core/error.h"
+
+namespace {
+
+using dg::cli::kExitNotImplemented;
+
+// A subcommand of a later issue: it exists so that `--help` shows the whole CLI, and says plainly
+// that it is not built yet.
+struct Stub {
+  const char* name;
+  const char* description;
+  const char* issue;
+};
+
+constexpr Stub kStubs[] = {
+    {"synth", "Render a synthetic sequence with ground truth (room | street)", "issue 3"},
+    {"eval", "Evaluate a reconstruction (surface) or a trajectory (traj) against ground truth",
+     "issue 3"},
+    {"fuse", "Fuse a dataset with supplied poses into a TSDF map and mesh", "issue 4"},
+    {"track", "Run the visual odometry front end alone", "issue 5"},
+    {"run", "Run the whole system: tracking, fusion, bundle adjustment, refresh", "issue 7"},
+    {"experiment", "Reproduce the thesis experiments (convergence, farsighted, noise-room, ...)",
+     "issue 4"},
+    {"bench", "Benchmarks (mapping, tracking, ...) with peer comparisons", "issue 4"},
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"dualgrid: regularised TSDF mapping with drift correction by re-fusion"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "dualgrid 0.1.0");
+
+  dg::cli::InfoArgs info_args;
+  CLI::App* info = app.add_subcommand("info", "Detect a dataset and print its facts");
+  info->add_option("--data", info_args.data_path, "Dataset folder (or posed-depth manifest .yaml)")
+      ->required();
+  info->add_option("--format", info_args.format,
+                   "Dataset layout: kitti | tum | 7scenes | posed_depth (default: detect)");
+  info->add_option("--camera-preset", info_args.camera_preset,
+                   "Intrinsics for TUM/ICL folders without camera.txt: tum_fr1 | tum_fr2 | "
+                   "tum_fr3 | icl_nuim");
+  info->add_option("--camera", info_args.camera,
+                   "Intrinsics 'fx fy cx cy width height' (overrides --camera-preset)");
+  info->add_flag("--json", info_args.json, "Print the facts as JSON");
+
+  std::vector<std::pair<CLI::App*, const Stub*>> stubs;
+  for (const Stub& stub : kStubs) {
+    CLI::App* sub = app.add_subcommand(stub.name, std::string(stub.description) +
+                                                      " [not implemented yet: " + stub.issue + "]");
+    sub->allow_extras();
+    stubs.emplace_back(sub, &stub);
+  }
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : dg::cli::kExitBadInput;
+  }
+
+  try {
+    if (info->parsed()) return dg::cli::RunInfo(info_args);
+    for (const auto& [sub, stub] : stubs) {
+      if (sub->parsed()) {
+        std::fprintf(stderr, "dualgrid %s: not implemented yet (%s)\n", stub->name, stub->issue);
+        return kExitNotImplemented;
+      }
+    }
+  } catch (const dg::InputError& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return dg::cli::kExitBadInput;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "error: %s\n", e.what());
+    return dg::cli::kExitFailure;
+  }
+  return dg::cli::kExitOk;
+}

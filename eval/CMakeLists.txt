@@ -1,0 +1,1 @@
+# dg::eval arrives with its issue (see docs/architecture.md); no target yet.

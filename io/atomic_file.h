@@ -1,0 +1,20 @@
+#pragma once
+// Atomic output: write to "<path>.tmp.<pid>" in the same folder, flush, then rename over `path`.
+// A crash or a full disk never leaves a half-written output; the previous file stays intact.
+
+#include <functional>
+#include <ostream>
+#include <string>
+
+namespace dg {
+
+/// Calls `write(stream)` on a temporary file next to `path`, then renames it to `path`.
+/// Throws InputError(path) when the folder is not writable, the write fails (disk full) or the
+/// rename fails; the temporary is removed in every failure case.
+void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write,
+                         bool binary = false);
+
+/// Creates `dir` and its parents if needed; throws InputError(dir) if that fails.
+void EnsureDirectory(const std::string& dir);
+
+}  // namespace dg

@@ -1,0 +1,1 @@
+# dg::mapping arrives with its issue (see docs/architecture.md); no target yet.

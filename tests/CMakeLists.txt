@@ -1,0 +1,26 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(dg_test_support STATIC support/test_support.cc)
+target_link_libraries(dg_test_support PUBLIC dg_defaults dg::core GTest::gtest)
+target_compile_definitions(dg_test_support PUBLIC DG_SHARED_DATA_DIR="${DG_SHARED_DATA_DIR}")
+
+# One executable per module keeps relinks small; files are tests/unit/<module>_*_test.cc.
+file(GLOB DG_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/core_*_test.cc)
+file(GLOB DG_IO_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/io_*_test.cc)
+file(GLOB DG_APP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/app_*_test.cc)
+
+function(dg_add_test_executable name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;DEPS" ${ARGN})
+  if(NOT ARG_SOURCES)
+    return()
+  endif()
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE dg_test_support ${ARG_DEPS} GTest::gtest_main GTest::gmock)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+                       PROPERTIES ENVIRONMENT "DG_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
+endfunction()
+
+dg_add_test_executable(dg_core_tests SOURCES ${DG_CORE_TESTS} DEPS dg::core)
+dg_add_test_executable(dg_io_tests SOURCES ${DG_IO_TESTS} DEPS dg::io ${DG_OPENCV_LIBS})
+dg_add_test_executable(dg_app_tests SOURCES ${DG_APP_TESTS} DEPS dg::io)

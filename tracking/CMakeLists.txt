@@ -1,0 +1,1 @@
+# dg::tracking arrives with its issue (see docs/architecture.md); no target yet.
