@@ -2,8 +2,11 @@
 // Subcommands of the `dualgrid` CLI. Each Run* returns the process exit code; bad input is
 // reported by throwing dg::InputError, which main() turns into one line on stderr and exit 2.
 
+#include <CLI/App.hpp>
+#include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace dg::cli {
 
@@ -21,5 +24,60 @@ struct InfoArgs {
 };
 
 int RunInfo(const InfoArgs& args);
+
+struct SynthArgs {
+  CLI::App* command = nullptr;  ///< set by AddSynthCommand
+  std::string scene = "room";
+  int frames = 300;
+  std::string trajectory = "orbit";
+  std::string noise = "none";
+  double gaussian_sigma_m = 0.005;
+  bool kinect_legacy_offset = false;
+  double stereo_sigma_px = 0.3;
+  double stereo_baseline_m = 0.12;
+  double outliers = 0.0;
+  double image_noise = -1.0;
+  double pose_noise = 0.0;
+  double pose_drift = 0.0;
+  std::string format = "tum";
+  std::uint64_t seed = 1;
+  std::string out;
+  bool no_mesh = false;
+};
+
+void AddSynthCommand(CLI::App* app, SynthArgs* args);
+int RunSynth(const SynthArgs& args);
+
+struct EvalArgs {
+  CLI::App* surface = nullptr;  ///< set by AddEvalCommand
+  CLI::App* traj = nullptr;
+  std::string gt;
+  std::string mesh;
+  std::string est;
+  std::string out;
+  long samples = 1'000'000;
+  double max_error_m = 0.05;
+  std::uint64_t seed = 1;
+  std::string format = "auto";
+  std::string align = "se3";
+  std::string gt_times;
+  std::string est_times;
+  double max_dt_s = 0.02;
+  bool no_plots = false;
+};
+
+void AddEvalCommand(CLI::App* app, EvalArgs* args);
+int RunEval(const EvalArgs& args);
+
+struct BenchArgs {
+  CLI::App* render = nullptr;  ///< set by AddBenchCommand
+  std::vector<CLI::App*> stubs;
+  std::string scene = "room";
+  int frames = 30;
+  std::string out;
+};
+
+void AddBenchCommand(CLI::App* app, BenchArgs* args);
+int RunBench(const BenchArgs& args);
 
 }  // namespace dg::cli

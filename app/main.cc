@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <algorithm>
 #include <exception>
 #include <functional>
 #include <string>
@@ -24,15 +25,11 @@ struct Stub {
 };
 
 constexpr Stub kStubs[] = {
-    {"synth", "Render a synthetic sequence with ground truth (room | street)", "issue 3"},
-    {"eval", "Evaluate a reconstruction (surface) or a trajectory (traj) against ground truth",
-     "issue 3"},
     {"fuse", "Fuse a dataset with supplied poses into a TSDF map and mesh", "issue 4"},
     {"track", "Run the visual odometry front end alone", "issue 5"},
     {"run", "Run the whole system: tracking, fusion, bundle adjustment, refresh", "issue 7"},
     {"experiment", "Reproduce the thesis experiments (convergence, farsighted, noise-room, ...)",
      "issue 4"},
-    {"bench", "Benchmarks (mapping, tracking, ...) with peer comparisons", "issue 4"},
 };
 
 }  // namespace
@@ -55,6 +52,13 @@ int main(int argc, char** argv) {
                    "Intrinsics 'fx fy cx cy width height' (overrides --camera-preset)");
   info->add_flag("--json", info_args.json, "Print the facts as JSON");
 
+  dg::cli::SynthArgs synth_args;
+  dg::cli::AddSynthCommand(&app, &synth_args);
+  dg::cli::EvalArgs eval_args;
+  dg::cli::AddEvalCommand(&app, &eval_args);
+  dg::cli::BenchArgs bench_args;
+  dg::cli::AddBenchCommand(&app, &bench_args);
+
   std::vector<std::pair<CLI::App*, const Stub*>> stubs;
   for (const Stub& stub : kStubs) {
     CLI::App* sub = app.add_subcommand(stub.name, std::string(stub.description) +
@@ -71,6 +75,13 @@ int main(int argc, char** argv) {
 
   try {
     if (info->parsed()) return dg::cli::RunInfo(info_args);
+    if (synth_args.command->parsed()) return dg::cli::RunSynth(synth_args);
+    if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
+    if (bench_args.render->parsed() ||
+        std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
+                    [](CLI::App* s) { return s->parsed(); })) {
+      return dg::cli::RunBench(bench_args);
+    }
     for (const auto& [sub, stub] : stubs) {
       if (sub->parsed()) {
         std::fprintf(stderr, "dualgrid %s: not implemented yet (%s)\n", stub->name, stub->issue);

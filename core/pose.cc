@@ -72,8 +72,11 @@ Pose PoseFromTranslationQuaternion(const Eigen::Vector3d& t, double qx, double q
 }
 
 double RotationAngleRad(const Pose& T) {
-  const double c = std::clamp((T.linear().trace() - 1.0) * 0.5, -1.0, 1.0);
-  return std::acos(c);
+  // theta = atan2(sin, cos) with 2 sin(theta) = |vee(R - R^T)| and 2 cos(theta) = tr(R) - 1.
+  // acos((tr R - 1) / 2) alone loses all precision below ~1e-8 rad (cos rounds to 1).
+  const Eigen::Matrix3d R = T.linear();
+  const Eigen::Vector3d axis_times_sin(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1));
+  return std::atan2(0.5 * axis_times_sin.norm(), 0.5 * (R.trace() - 1.0));
 }
 
 }  // namespace dg

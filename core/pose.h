@@ -10,7 +10,8 @@ namespace dg {
 using Pose = Eigen::Isometry3d;
 
 /// Default tolerance on |R^T R - I| (max abs entry) and |det R - 1| for poses read from files.
-/// KITTI and 7-Scenes files print 6-9 digits; 1e-4 accepts them and rejects real errors.
+/// KITTI files print 6-9 digits and pass 1e-4; 7-Scenes poses deviate by up to 3.3e-4, so the
+/// dataset readers use kDatasetRotationTolerance (io/dataset_reader.h, 1e-3).
 constexpr double kRotationTolerance = 1e-4;
 
 /// True when every entry of R^T R - I and det(R) - 1 is within `tolerance` and all entries finite.

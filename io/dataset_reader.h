@@ -7,6 +7,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "core/camera.h"
 #include "core/frame.h"
@@ -21,6 +22,9 @@ const char* DatasetTypeName(DatasetType type);
 /// Inverse of DatasetTypeName; throws InputError(key "format") for an unknown name.
 DatasetType ParseDatasetType(const std::string& name);
 
+/// Default DatasetOptions::rotation_tolerance (see there).
+constexpr double kDatasetRotationTolerance = 1e-3;
+
 /// Options every reader understands; which apply depends on the layout.
 struct DatasetOptions {
   /// Intrinsics to use when the folder carries none (TUM/ICL); overrides a preset.
@@ -29,10 +33,16 @@ struct DatasetOptions {
   std::string camera_preset;
   /// Max |t_rgb - t_depth| and |t_depth - t_gt| when associating TUM lists by nearest timestamp, s.
   double association_tolerance_s = 0.02;
-  /// Tolerance on |R^T R - I| for poses and calibration read from files.
-  double rotation_tolerance = kRotationTolerance;
-  /// Load colour images (when the dataset has them).
+  /// Tolerance on |R^T R - I| and |det R - 1| for poses read from dataset files; rotations within
+  /// it are re-orthonormalised (PoseFrom3x4). Looser than kRotationTolerance because the 7-Scenes
+  /// pose files deviate by 1.1e-4 to 2.4e-4 (|det R - 1| up to 3.3e-4, measured on all 500 frames
+  /// of 7scenes-redkitchen-500); a wrong or garbled matrix is off by far more than 1e-3.
+  double rotation_tolerance = kDatasetRotationTolerance;
+  /// Load colour images (when the dataset has them). Grey images are loaded either way.
   bool load_color = true;
+  /// KITTI / TUM: pose file to use instead of the folder's poses.txt / groundtruth.txt (any format
+  /// of io/trajectory_io.h; KITTI needs one pose per frame, TUM needs timestamps).
+  std::string poses_path;
 };
 
 /// Static facts about an opened dataset, known without decoding every image.
@@ -47,6 +57,11 @@ struct DatasetInfo {
   bool has_poses = false;            ///< frames carry supplied / ground-truth poses
   std::string intrinsics_source;     ///< where the intrinsics came from (file, config, preset name)
   std::string depth_encoding;        ///< e.g. "png16 / 5000", "png16 mm", "stereo"; empty if no depth
+  std::string timestamps_source;     ///< e.g. "times.txt", "depth.txt", "frame index * 0.1 s"
+  /// TUM/ICL with ground truth: frames left out because no pose lies within the tolerance.
+  std::size_t frames_dropped_no_pose = 0;
+  /// Facts the user should know (defaults applied, frames dropped), one sentence each.
+  std::vector<std::string> notes;
 };
 
 class DatasetReader {

@@ -1,0 +1,402 @@
+#include "io/synth/scene.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <unordered_map>
+
+namespace dg::synth {
+
+int Scene::Add(Primitive primitive, const Material& material) {
+  primitive.material = static_cast<std::uint32_t>(materials_.size());
+  materials_.push_back(material);
+  primitives_.push_back(primitive);
+  bounds_.Extend(primitive.bounds);
+  return static_cast<int>(primitives_.size()) - 1;
+}
+
+void Scene::Finalize() { bvh_ = Bvh(primitives_); }
+
+bool Scene::InsideAnySolid(const Eigen::Vector3d& p_w, int ignore) const {
+  bool inside = false;
+  // Enclosures contain everything that is outside them: test them directly.
+  for (std::size_t i = 0; i < primitives_.size() && !inside; ++i) {
+    if (primitives_[i].inside_out && static_cast<int>(i) != ignore) {
+      inside = Contains(primitives_[i], p_w);
+    }
+  }
+  if (inside) return true;
+  bvh_.ForEachContaining(p_w, [&](int i) {
+    if (!inside && i != ignore && !primitives_[i].inside_out) inside = Contains(primitives_[i], p_w);
+  });
+  return inside;
+}
+
+namespace {
+
+// Collects triangles of one primitive in its local frame; the caller transforms and culls.
+struct LocalMesh {
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<Eigen::Vector3i> faces;  // counter-clockwise seen from outside
+  int AddVertex(const Eigen::Vector3d& v) {
+    vertices.push_back(v);
+    return static_cast<int>(vertices.size()) - 1;
+  }
+};
+
+// A planar grid: origin + s*u + t*v for s, t in [0, 1], normal u x v.
+void AddGrid(const Eigen::Vector3d& origin, const Eigen::Vector3d& u, const Eigen::Vector3d& v,
+             double max_edge, LocalMesh* mesh) {
+  const int nu = std::max(1, static_cast<int>(std::ceil(u.norm() / max_edge)));
+  const int nv = std::max(1, static_cast<int>(std::ceil(v.norm() / max_edge)));
+  const int base = static_cast<int>(mesh->vertices.size());
+  for (int j = 0; j <= nv; ++j) {
+    for (int i = 0; i <= nu; ++i) {
+      mesh->AddVertex(origin + u * (static_cast<double>(i) / nu) + v * (static_cast<double>(j) / nv));
+    }
+  }
+  for (int j = 0; j < nv; ++j) {
+    for (int i = 0; i < nu; ++i) {
+      const int a = base + j * (nu + 1) + i;
+      const int b = a + 1;
+      const int c = a + (nu + 1);
+      const int d = c + 1;
+      mesh->faces.emplace_back(a, b, d);
+      mesh->faces.emplace_back(a, d, c);
+    }
+  }
+}
+
+int SegmentsForSagitta(double radius, double max_sagitta) {
+  const double step = 2.0 * std::acos(std::max(-1.0, 1.0 - max_sagitta / radius));
+  return std::max(8, static_cast<int>(std::ceil(2.0 * M_PI / step)));
+}
+
+LocalMesh Tessellate(const Primitive& p, double max_edge, double max_sagitta) {
+  LocalMesh m;
+  const Eigen::Vector3d h = p.half_extents;
+  switch (p.type) {
+    case PrimitiveType::kBox: {
+      for (int axis = 0; axis < 3; ++axis) {
+        const int a1 = (axis + 1) % 3;
+        const int a2 = (axis + 2) % 3;
+        for (double sign : {-1.0, 1.0}) {
+          Eigen::Vector3d origin = -h;
+          origin[axis] = sign * h[axis];
+          Eigen::Vector3d u = Eigen::Vector3d::Zero();
+          Eigen::Vector3d v = Eigen::Vector3d::Zero();
+          u[a1] = 2.0 * h[a1];
+          v[a2] = 2.0 * h[a2];
+          // u x v points along +axis; swap for the -axis face.
+          if (sign < 0) std::swap(u, v);
+          AddGrid(origin, u, v, max_edge, &m);
+        }
+      }
+      break;
+    }
+    case PrimitiveType::kSphere: {
+      const int n_lon = SegmentsForSagitta(p.radius, max_sagitta);
+      const int n_lat = std::max(4, n_lon / 2);
+      for (int i = 0; i <= n_lat; ++i) {
+        const double theta = M_PI * i / n_lat;
+        for (int j = 0; j < n_lon; ++j) {
+          const double phi = 2.0 * M_PI * j / n_lon;
+          m.AddVertex(p.radius * Eigen::Vector3d(std::sin(theta) * std::cos(phi),
+                                                 std::sin(theta) * std::sin(phi), std::cos(theta)));
+        }
+      }
+      for (int i = 0; i < n_lat; ++i) {
+        for (int j = 0; j < n_lon; ++j) {
+          const int a = i * n_lon + j;
+          const int b = i * n_lon + (j + 1) % n_lon;
+          const int c = (i + 1) * n_lon + j;
+          const int d = (i + 1) * n_lon + (j + 1) % n_lon;
+          if (i > 0) m.faces.emplace_back(a, c, b);
+          if (i < n_lat - 1) m.faces.emplace_back(b, c, d);
+        }
+      }
+      break;
+    }
+    case PrimitiveType::kCylinder: {
+      const int n = SegmentsForSagitta(p.radius, max_sagitta);
+      const int nz = std::max(1, static_cast<int>(std::ceil(2.0 * h.z() / max_edge)));
+      for (int k = 0; k <= nz; ++k) {
+        const double z = -h.z() + 2.0 * h.z() * k / nz;
+        for (int j = 0; j < n; ++j) {
+          const double phi = 2.0 * M_PI * j / n;
+          m.AddVertex(Eigen::Vector3d(p.radius * std::cos(phi), p.radius * std::sin(phi), z));
+        }
+      }
+      for (int k = 0; k < nz; ++k) {
+        for (int j = 0; j < n; ++j) {
+          const int a = k * n + j;
+          const int b = k * n + (j + 1) % n;
+          const int c = a + n;
+          const int d = b + n;
+          m.faces.emplace_back(a, b, d);
+          m.faces.emplace_back(a, d, c);
+        }
+      }
+      for (double sign : {-1.0, 1.0}) {
+        const int centre = m.AddVertex(Eigen::Vector3d(0, 0, sign * h.z()));
+        const int ring = sign < 0 ? 0 : nz * n;
+        for (int j = 0; j < n; ++j) {
+          const int a = ring + j;
+          const int b = ring + (j + 1) % n;
+          if (sign > 0) {
+            m.faces.emplace_back(centre, a, b);
+          } else {
+            m.faces.emplace_back(centre, b, a);
+          }
+        }
+      }
+      break;
+    }
+  }
+  return m;
+}
+
+}  // namespace
+
+Mesh Scene::GroundTruthMesh(double max_edge_m, double max_sagitta_m) const {
+  Mesh mesh;
+  constexpr double kProbe = 1e-4;  // metres off the surface, along the outward normal
+  for (std::size_t pi = 0; pi < primitives_.size(); ++pi) {
+    const Primitive& p = primitives_[pi];
+    const LocalMesh local = Tessellate(p, max_edge_m, max_sagitta_m);
+    std::vector<int> remap(local.vertices.size(), -1);
+    for (const Eigen::Vector3i& f : local.faces) {
+      const Eigen::Vector3d a = p.T_w_p * local.vertices[f[0]];
+      const Eigen::Vector3d b = p.T_w_p * local.vertices[f[1]];
+      const Eigen::Vector3d c = p.T_w_p * local.vertices[f[2]];
+      Eigen::Vector3d n = (b - a).cross(c - a);
+      if (n.norm() < 1e-14) continue;
+      n.normalize();
+      if (p.inside_out) n = -n;
+      const Eigen::Vector3d probe = (a + b + c) / 3.0 + kProbe * n;
+      if (probe.z() < ground_z_m_ || InsideAnySolid(probe, static_cast<int>(pi))) continue;
+      Eigen::Vector3i out;
+      for (int k = 0; k < 3; ++k) {
+        int& r = remap[f[k]];
+        if (r < 0) {
+          r = static_cast<int>(mesh.vertices.size());
+          mesh.vertices.push_back((p.T_w_p * local.vertices[f[k]]).cast<float>());
+        }
+        out[k] = r;
+      }
+      if (p.inside_out) std::swap(out[1], out[2]);
+      mesh.faces.push_back(out);
+    }
+  }
+  return mesh;
+}
+
+namespace {
+
+Eigen::Isometry3d Placed(double x, double y, double z, double yaw_rad = 0.0) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(x, y, z);
+  return T;
+}
+
+class MaterialMaker {
+ public:
+  explicit MaterialMaker(std::uint32_t seed) : rng_(seed) {}
+  Material Make(double cell_size_m, double contrast = 0.8) {
+    std::uniform_real_distribution<double> u(0.35, 0.95);
+    Material m;
+    m.seed = static_cast<std::uint32_t>(rng_());
+    m.albedo_rgb = Eigen::Vector3d(u(rng_), u(rng_), u(rng_));
+    std::uniform_real_distribution<double> s(0.8, 1.25);
+    m.cell_size_m = cell_size_m * s(rng_);
+    m.contrast = contrast;
+    return m;
+  }
+  std::mt19937& rng() { return rng_; }
+
+ private:
+  std::mt19937 rng_;
+};
+
+}  // namespace
+
+Scene BuildRoom(std::uint32_t seed) {
+  Scene scene;
+  MaterialMaker mat(seed);
+  const double hx = 3.0, hy = 2.5, hz = 1.4;
+  Primitive room = Primitive::Box(Placed(0, 0, hz), Eigen::Vector3d(hx, hy, hz), 0);
+  room.inside_out = true;
+  scene.Add(room, mat.Make(0.05));
+
+  // Staircase against the wall x = -3: six solid steps, 0.25 m deep, 0.18 m rise, sharp edges.
+  for (int i = 0; i < 6; ++i) {
+    const double height = 0.18 * (6 - i);
+    scene.Add(Primitive::Box(Placed(-hx + 0.125 + 0.25 * i, 1.9, height / 2),
+                             Eigen::Vector3d(0.125, 0.5, height / 2), 0),
+              mat.Make(0.03));
+  }
+  // Table with four legs, a box and a small sphere on it.
+  scene.Add(Primitive::Box(Placed(0.8, -0.6, 0.74), Eigen::Vector3d(0.6, 0.4, 0.02), 0),
+            mat.Make(0.03));
+  for (double sx : {-1.0, 1.0}) {
+    for (double sy : {-1.0, 1.0}) {
+      scene.Add(Primitive::Cylinder(Placed(0.8 + sx * 0.52, -0.6 + sy * 0.32, 0.36), 0.025, 0.36, 0),
+                mat.Make(0.02));
+    }
+  }
+  scene.Add(Primitive::Box(Placed(0.55, -0.45, 0.84, 0.3), Eigen::Vector3d(0.1, 0.15, 0.08), 0),
+            mat.Make(0.02));
+  scene.Add(Primitive::Sphere(Eigen::Vector3d(1.1, -0.8, 0.76 + 0.12), 0.12, 0), mat.Make(0.02));
+  // Boxes on the floor, one rotated by 30 degrees.
+  scene.Add(Primitive::Box(Placed(1.9, 1.3, 0.25), Eigen::Vector3d(0.3, 0.3, 0.25), 0),
+            mat.Make(0.04));
+  scene.Add(Primitive::Box(Placed(-0.8, -1.7, 0.2, M_PI / 6), Eigen::Vector3d(0.35, 0.2, 0.2), 0),
+            mat.Make(0.04));
+  // Spheres and cylinders.
+  scene.Add(Primitive::Sphere(Eigen::Vector3d(1.6, -1.6, 0.3), 0.3, 0), mat.Make(0.03));
+  scene.Add(Primitive::Cylinder(Placed(-1.8, -0.5, 0.5), 0.18, 0.5, 0), mat.Make(0.03));
+  // Gradual curve: a large cylindrical wall section intruding into the corner (x>0, y>0).
+  scene.Add(Primitive::Cylinder(Placed(3.7, 3.0, hz), 1.7, hz, 0), mat.Make(0.05));
+  // Thin objects: a 1 cm shelf on the wall y = -2.5, poles of 1 cm and 1.2 cm diameter, a frame.
+  scene.Add(Primitive::Box(Placed(-0.4, -hy + 0.15, 1.5), Eigen::Vector3d(0.6, 0.15, 0.005), 0),
+            mat.Make(0.02));
+  scene.Add(Primitive::Cylinder(Placed(2.3, -0.2, 0.75), 0.005, 0.75, 0), mat.Make(0.01));
+  scene.Add(Primitive::Cylinder(Placed(-1.2, 0.9, 0.6), 0.006, 0.6, 0), mat.Make(0.01));
+  scene.Add(Primitive::Box(Placed(hx - 0.01, -0.8, 1.5), Eigen::Vector3d(0.01, 0.4, 0.3), 0),
+            mat.Make(0.02));
+  scene.Finalize();
+  return scene;
+}
+
+namespace {
+
+// Points of the path on a hash grid, to test quickly whether a solid would block the road.
+class PathIndex {
+ public:
+  PathIndex(const std::vector<Eigen::Vector2d>& path, double cell) : cell_(cell) {
+    // Densify to <= 1 m spacing so gaps between samples cannot hide a crossing.
+    for (std::size_t i = 0; i + 1 < path.size(); ++i) {
+      const double len = (path[i + 1] - path[i]).norm();
+      const int n = std::max(1, static_cast<int>(std::ceil(len)));
+      for (int k = 0; k < n; ++k) Insert(path[i] + (path[i + 1] - path[i]) * (double(k) / n));
+    }
+    if (!path.empty()) Insert(path.back());
+  }
+  /// Minimum distance from the path to an oriented rectangle (centre, yaw, half sizes).
+  double DistanceToRectangle(const Eigen::Vector2d& c, double yaw, const Eigen::Vector2d& half,
+                             double search) const {
+    double best = std::numeric_limits<double>::infinity();
+    const double reach = half.norm() + search;
+    const int x0 = Key(c.x() - reach), x1 = Key(c.x() + reach);
+    const int y0 = Key(c.y() - reach), y1 = Key(c.y() + reach);
+    const double cs = std::cos(yaw), sn = std::sin(yaw);
+    for (int x = x0; x <= x1; ++x) {
+      for (int y = y0; y <= y1; ++y) {
+        auto it = cells_.find(Pack(x, y));
+        if (it == cells_.end()) continue;
+        for (const Eigen::Vector2d& p : it->second) {
+          const Eigen::Vector2d d = p - c;
+          const Eigen::Vector2d local(cs * d.x() + sn * d.y(), -sn * d.x() + cs * d.y());
+          const Eigen::Vector2d out = (local.cwiseAbs() - half).cwiseMax(0.0);
+          best = std::min(best, out.norm());
+        }
+      }
+    }
+    return best;
+  }
+
+ private:
+  int Key(double v) const { return static_cast<int>(std::floor(v / cell_)); }
+  static std::int64_t Pack(int x, int y) {
+    return (static_cast<std::int64_t>(x) << 32) ^ static_cast<std::uint32_t>(y);
+  }
+  void Insert(const Eigen::Vector2d& p) { cells_[Pack(Key(p.x()), Key(p.y()))].push_back(p); }
+  double cell_;
+  std::unordered_map<std::int64_t, std::vector<Eigen::Vector2d>> cells_;
+};
+
+}  // namespace
+
+Scene BuildStreet(const std::vector<Eigen::Vector2d>& path_xy, std::uint32_t seed,
+                  double road_half_width_m) {
+  Scene scene;
+  MaterialMaker mat(seed);
+  std::mt19937& rng = mat.rng();
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double w = road_half_width_m;
+  PathIndex index(path_xy, 10.0);
+
+  // Ground: one slab under the whole area, top face at z = 0.
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(1e18), hi = Eigen::Vector2d::Constant(-1e18);
+  for (const auto& p : path_xy) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double margin = 60.0;
+  lo -= Eigen::Vector2d::Constant(margin);
+  hi += Eigen::Vector2d::Constant(margin);
+  const Eigen::Vector2d mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
+  scene.Add(Primitive::Box(Placed(mid.x(), mid.y(), -0.1), Eigen::Vector3d(half.x(), half.y(), 0.1),
+                           0),
+            mat.Make(0.08, 0.6));
+  scene.SetGroundHeight(0.0);
+
+  // Arc-length parameterisation of the path.
+  std::vector<double> s(path_xy.size(), 0.0);
+  for (std::size_t i = 1; i < path_xy.size(); ++i) s[i] = s[i - 1] + (path_xy[i] - path_xy[i - 1]).norm();
+  auto at = [&](double arc, Eigen::Vector2d* pos, Eigen::Vector2d* tangent) {
+    auto it = std::upper_bound(s.begin(), s.end(), arc);
+    std::size_t i = std::min<std::size_t>(std::max<std::ptrdiff_t>(it - s.begin(), 1), s.size() - 1);
+    const double seg = std::max(1e-9, s[i] - s[i - 1]);
+    const double f = std::clamp((arc - s[i - 1]) / seg, 0.0, 1.0);
+    *pos = path_xy[i - 1] + f * (path_xy[i] - path_xy[i - 1]);
+    *tangent = (path_xy[i] - path_xy[i - 1]).normalized();
+  };
+  const double total = s.empty() ? 0.0 : s.back();
+
+  for (double side : {-1.0, 1.0}) {
+    // Facades.
+    for (double arc = 0.0; arc < total;) {
+      const double length = 8.0 + 12.0 * uni(rng);
+      const double depth = 6.0 + 6.0 * uni(rng);
+      const double height = 6.0 + 14.0 * uni(rng);
+      const double setback = 0.5 + 2.0 * uni(rng);
+      Eigen::Vector2d p, t;
+      at(arc + 0.5 * length, &p, &t);
+      const Eigen::Vector2d n(-t.y(), t.x());
+      const Eigen::Vector2d c = p + side * (w + setback + 0.5 * depth) * n;
+      const double yaw = std::atan2(t.y(), t.x());
+      const Eigen::Vector2d half2(0.5 * length, 0.5 * depth);
+      if (index.DistanceToRectangle(c, yaw, half2, w) > w - 0.5) {
+        scene.Add(Primitive::Box(Placed(c.x(), c.y(), 0.5 * height, yaw),
+                                 Eigen::Vector3d(0.5 * length, 0.5 * depth, 0.5 * height), 0),
+                  mat.Make(0.15));
+      }
+      arc += length + 4.0 * uni(rng);
+    }
+    // Poles and parked boxes between road and facades.
+    for (double arc = 5.0 * uni(rng); arc < total; arc += 6.0 + 10.0 * uni(rng)) {
+      Eigen::Vector2d p, t;
+      at(arc, &p, &t);
+      const Eigen::Vector2d n(-t.y(), t.x());
+      const double yaw = std::atan2(t.y(), t.x());
+      if (uni(rng) < 0.4) {
+        const Eigen::Vector2d c = p + side * (w - 0.6) * n;
+        if (index.DistanceToRectangle(c, 0.0, Eigen::Vector2d(0.1, 0.1), w) > w - 1.5) {
+          scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), 2.0), 0.08, 2.0, 0), mat.Make(0.05));
+        }
+      } else {
+        const Eigen::Vector2d c = p + side * (w - 2.2) * n;
+        const Eigen::Vector3d half3(2.0, 0.85, 0.7);
+        if (index.DistanceToRectangle(c, yaw, half3.head<2>(), w) > 2.0) {
+          scene.Add(Primitive::Box(Placed(c.x(), c.y(), half3.z(), yaw), half3, 0), mat.Make(0.06));
+        }
+      }
+    }
+  }
+  scene.Finalize();
+  return scene;
+}
+
+}  // namespace dg::synth

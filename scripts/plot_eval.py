@@ -1,0 +1,89 @@
+#!/usr/bin/python3
+"""PNG plots for `dualgrid eval` (called by the CLI; runs with Debian's python3-matplotlib).
+
+  plot_eval.py surface DIR   surface_histogram.csv, surface_cdf.csv -> surface_histogram.png, surface_cdf.png
+  plot_eval.py traj DIR      traj_pairs.csv -> traj_top.png, traj_error.png
+"""
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def save(fig, path):
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)  # atomic, like every dualgrid output
+
+
+def surface(d):
+    h = np.genfromtxt(os.path.join(d, "surface_histogram.csv"), delimiter=",", names=True)
+    lo_mm = h["bin_lo_m"] * 1e3
+    width = lo_mm[1] - lo_mm[0] if len(lo_mm) > 1 else 1.0
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, colour in (("accuracy", "tab:blue"), ("completeness", "tab:orange")):
+        counts = h[name + "_count"]
+        total = max(counts.sum(), 1)
+        ax.bar(lo_mm, counts / total, width=width, align="edge", alpha=0.55, label=name, color=colour)
+    ax.set_xlabel("distance [mm] (last bin: beyond)")
+    ax.set_ylabel("share of points")
+    ax.set_title("Surface error histogram")
+    ax.legend()
+    save(fig, os.path.join(d, "surface_histogram.png"))
+
+    c = np.genfromtxt(os.path.join(d, "surface_cdf.csv"), delimiter=",", names=True)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(c["distance_m"] * 1e3, c["accuracy_cdf"], label="accuracy")
+    ax.plot(c["distance_m"] * 1e3, c["completeness_cdf"], label="completeness")
+    ax.set_xlabel("distance [mm]")
+    ax.set_ylabel("cumulative share")
+    ax.set_ylim(0, 1.01)
+    ax.grid(alpha=0.3)
+    ax.set_title("Cumulative distribution of surface error")
+    ax.legend()
+    save(fig, os.path.join(d, "surface_cdf.png"))
+
+
+def traj(d):
+    p = np.genfromtxt(os.path.join(d, "traj_pairs.csv"), delimiter=",", names=True)
+    gt = np.stack([p["gt_x"], p["gt_y"], p["gt_z"]], axis=1)
+    est = np.stack([p["est_x"], p["est_y"], p["est_z"]], axis=1)
+    # Top view: the two axes along which the ground truth spreads most.
+    axes = np.argsort(-np.ptp(gt, axis=0))[:2]
+    names = "xyz"
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(gt[:, axes[0]], gt[:, axes[1]], label="ground truth", color="black")
+    ax.plot(est[:, axes[0]], est[:, axes[1]], label="estimate (aligned)", color="tab:red")
+    ax.plot(gt[0, axes[0]], gt[0, axes[1]], "go", label="start")
+    ax.set_xlabel(names[axes[0]] + " [m]")
+    ax.set_ylabel(names[axes[1]] + " [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Trajectory, top view")
+    save(fig, os.path.join(d, "traj_top.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(p["distance_m"], p["ate_m"])
+    ax.set_xlabel("distance travelled [m]")
+    ax.set_ylabel("position error after alignment [m]")
+    ax.grid(alpha=0.3)
+    ax.set_title("Trajectory error over distance")
+    save(fig, os.path.join(d, "traj_error.png"))
+
+
+def main():
+    if len(sys.argv) != 3 or sys.argv[1] not in ("surface", "traj"):
+        sys.stderr.write(__doc__)
+        return 2
+    {"surface": surface, "traj": traj}[sys.argv[1]](sys.argv[2])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
