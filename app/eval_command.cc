@@ -72,10 +72,17 @@ int RunEval(const EvalArgs& args) {
   TrajectoryReadOptions gt_options, est_options;
   gt_options.format = est_options.format = ParseTrajectoryFormat(args.format);
   gt_options.times_path = args.gt_times;
+  gt_options.drop_duplicate_timestamps = est_options.drop_duplicate_timestamps = true;
   est_options.times_path = args.est_times;
   TrajectoryFileInfo gt_info, est_info;
   const Trajectory gt = ReadTrajectory(args.gt, gt_options, &gt_info);
   const Trajectory est = ReadTrajectory(args.est, est_options, &est_info);
+  for (const auto* file : {&gt_info, &est_info}) {
+    if (file->duplicates_dropped > 0) {
+      std::printf("note: %s: %zu poses with a repeated timestamp dropped (first kept)\n",
+                  (file == &gt_info ? args.gt : args.est).c_str(), file->duplicates_dropped);
+    }
+  }
   // Files with real timestamps are associated in time (TUM / evo), others frame by frame (KITTI).
   const bool by_time = gt_info.has_timestamps && est_info.has_timestamps;
   const eval::AssociatedPoses pairs =

@@ -172,6 +172,7 @@ Trajectory ReadTrajectory(const std::string& path, const TrajectoryReadOptions& 
   }
 
   bool has_timestamps = format != TrajectoryFormat::kKitti;
+  std::size_t duplicates = 0;
   if (format == TrajectoryFormat::kKitti) {
     if (!options.times_path.empty()) {
       const std::vector<TimeNs> times = ReadTimesFile(options.times_path);
@@ -190,11 +191,27 @@ Trajectory ReadTrajectory(const std::string& path, const TrajectoryReadOptions& 
         trajectory[i].t_ns = SecondsToNs(static_cast<double>(i) * options.frame_period_s);
       }
     }
-  } else if (options.require_increasing) {
-    trajectory.CheckStrictlyIncreasing(path, line_numbers);
+  } else {
+    if (options.drop_duplicate_timestamps) {
+      // Real ground-truth files (TUM fr2/desk, EuRoC estimates) repeat timestamps: keep the first.
+      Trajectory unique;
+      std::vector<int> unique_lines;
+      for (std::size_t i = 0; i < trajectory.size(); ++i) {
+        if (i > 0 && trajectory[i].t_ns == trajectory[i - 1].t_ns) {
+          ++duplicates;
+          continue;
+        }
+        unique.Add(trajectory[i].t_ns, trajectory[i].T_w_c);
+        unique_lines.push_back(line_numbers[i]);
+      }
+      trajectory = std::move(unique);
+      line_numbers = std::move(unique_lines);
+    }
+    if (options.require_increasing) trajectory.CheckStrictlyIncreasing(path, line_numbers);
   }
 
   if (info) {
+    info->duplicates_dropped = duplicates;
     info->format = format;
     info->has_timestamps = has_timestamps;
     info->lines = std::move(line_numbers);

@@ -36,6 +36,9 @@ struct TrajectoryReadOptions {
   double quaternion_tolerance = 1e-3;              ///< on ||q| - 1| for TUM / EuRoC
   /// Throw when timestamps are not strictly increasing (duplicates included).
   bool require_increasing = true;
+  /// Drop a pose whose timestamp equals its predecessor's (keeping the first) instead of throwing;
+  /// decreasing timestamps still throw. For evaluating real files that repeat timestamps.
+  bool drop_duplicate_timestamps = false;
 };
 
 /// What ReadTrajectory found besides the poses.
@@ -43,6 +46,7 @@ struct TrajectoryFileInfo {
   TrajectoryFormat format = TrajectoryFormat::kAuto;  ///< the format read (detected if kAuto)
   bool has_timestamps = false;  ///< false: plain KITTI without a times file (t = i * period)
   std::vector<int> lines;       ///< 1-based file line of each pose
+  std::size_t duplicates_dropped = 0;  ///< with drop_duplicate_timestamps
 };
 
 /// Detects the format from the first data line: a comma → EuRoC; 12 numbers → KITTI; 13 → KITTI

@@ -162,3 +162,28 @@ TEST(TrajectoryEvalRealData, KittiZeroZeroOrbSlam) {
 
 }  // namespace
 }  // namespace dg::eval
+
+namespace dg::eval {
+namespace {
+
+TEST(TrajectoryEvalRealData, TumFr2DeskOrbSlamWithRepeatedGroundTruthTimestamp) {
+  DG_REQUIRE_DATA(dir, "trajectories");
+  // The real TUM ground truth repeats one timestamp (line 10863): strict reading refuses it,
+  // evaluation reading drops the repeat and says so.
+  EXPECT_THROW(ReadTrajectory(dir + "/fr2_desk_groundtruth.txt"), InputError);
+  TrajectoryReadOptions options;
+  options.drop_duplicate_timestamps = true;
+  TrajectoryFileInfo info;
+  const Trajectory gt = ReadTrajectory(dir + "/fr2_desk_groundtruth.txt", options, &info);
+  EXPECT_EQ(info.duplicates_dropped, 1u);
+  EXPECT_EQ(gt.size(), 20957u - 1u);
+  const Trajectory orb = ReadTrajectory(dir + "/fr2_desk_ORB.txt", options);
+  const auto pairs = AssociateByTime(gt, orb, 20'000'000);
+  const TrajectoryErrors e = EvaluateTrajectory(pairs, Alignment::kSe3);
+  EXPECT_EQ(e.pairs, 2225u);
+  // ORB-SLAM2 (RGB-D) publishes 0.009 m ATE RMSE on fr2/desk; this estimate gives 8.1 mm.
+  EXPECT_NEAR(e.ate_rmse_m, 0.0081, 0.0005);
+}
+
+}  // namespace
+}  // namespace dg::eval
