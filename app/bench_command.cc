@@ -57,9 +57,10 @@ int RunBench(const BenchArgs& args) {
   }
   if (args.frames < 1) throw InputError(ErrorContext{"--frames", 0, ""}, "must be positive");
   const synth::SceneKind kind = room ? synth::SceneKind::kRoom : synth::SceneKind::kStreet;
-  const Trajectory traj = synth::MakeTrajectory(kind, synth::TrajectoryKind::kWalk, args.frames,
-                                                room ? 30.0 : 10.0);
-  const synth::Scene scene = room ? synth::BuildRoom(1) : synth::BuildStreet(synth::GroundPath(traj), 1);
+  const Trajectory traj =
+      synth::MakeTrajectory(kind, synth::TrajectoryKind::kWalk, args.frames, room ? 30.0 : 10.0);
+  const synth::Scene scene =
+      room ? synth::BuildRoom(1) : synth::BuildStreet(synth::GroundPath(traj), 1);
   const Camera camera = room ? Camera{525, 525, 319.5, 239.5, 640, 480}
                              : Camera{718.856, 718.856, 607.1928, 185.2157, 1241, 376};
   std::vector<double> ms;
@@ -70,10 +71,11 @@ int RunBench(const BenchArgs& args) {
                      .count());
   }
   const double median = Percentile(ms, 50), p95 = Percentile(ms, 95);
-  std::printf("bench render: scene %s %dx%d, %zu views, one thread: median %.1f ms, p95 %.1f ms, "
-              "%.2f Mrays/s\n",
-              args.scene.c_str(), camera.width, camera.height, ms.size(), median, p95,
-              camera.width * camera.height / median / 1e3);
+  std::printf(
+      "bench render: scene %s %dx%d, %zu views, one thread: median %.1f ms, p95 %.1f ms, "
+      "%.2f Mrays/s\n",
+      args.scene.c_str(), camera.width, camera.height, ms.size(), median, p95,
+      camera.width * camera.height / median / 1e3);
   if (!args.out.empty()) {
     WriteJson(args.out, {{"scene", args.scene},
                          {"width", camera.width},

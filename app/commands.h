@@ -11,8 +11,8 @@
 namespace dg::cli {
 
 constexpr int kExitOk = 0;
-constexpr int kExitFailure = 1;       ///< runtime failure (e.g. an output could not be written)
-constexpr int kExitBadInput = 2;      ///< bad flags, config or input data
+constexpr int kExitFailure = 1;         ///< runtime failure (e.g. an output could not be written)
+constexpr int kExitBadInput = 2;        ///< bad flags, config or input data
 constexpr int kExitNotImplemented = 3;  ///< subcommand exists in the CLI but is not built yet
 
 struct InfoArgs {

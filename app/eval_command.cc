@@ -22,14 +22,14 @@ void AddEvalCommand(CLI::App* app, EvalArgs* args) {
   surface->add_option("--out", args->out, "Output folder")->required();
   surface->add_option("--samples", args->samples, "Area-weighted samples on the GT mesh")
       ->capture_default_str();
-  surface->add_option("--max-error", args->max_error_m,
-                      "Histogram range and heat-map saturation, m")
+  surface
+      ->add_option("--max-error", args->max_error_m, "Histogram range and heat-map saturation, m")
       ->capture_default_str();
   surface->add_option("--seed", args->seed, "Sampling seed")->capture_default_str();
   surface->add_flag("--no-plots", args->no_plots, "Do not render PNG plots");
 
-  CLI::App* traj = eval->add_subcommand(
-      "traj", "ATE, RPE and KITTI t_rel / r_rel of an estimated trajectory");
+  CLI::App* traj =
+      eval->add_subcommand("traj", "ATE, RPE and KITTI t_rel / r_rel of an estimated trajectory");
   traj->add_option("--gt", args->gt, "Ground-truth trajectory file")->required();
   traj->add_option("--est", args->est, "Estimated trajectory file")->required();
   traj->add_option("--out", args->out, "Output folder")->required();
@@ -40,8 +40,7 @@ void AddEvalCommand(CLI::App* app, EvalArgs* args) {
       ->capture_default_str();
   traj->add_option("--gt-times", args->gt_times, "Times file for a plain KITTI ground truth");
   traj->add_option("--est-times", args->est_times, "Times file for a plain KITTI estimate");
-  traj->add_option("--max-dt", args->max_dt_s,
-                   "Association tolerance for time-stamped files, s")
+  traj->add_option("--max-dt", args->max_dt_s, "Association tolerance for time-stamped files, s")
       ->capture_default_str();
   traj->add_flag("--no-plots", args->no_plots, "Do not render PNG plots");
   args->surface = surface;
@@ -64,9 +63,10 @@ int RunEval(const EvalArgs& args) {
     eval::WriteSurfaceReport(args.out, result, rec, args.max_error_m);
     if (!args.no_plots) RunPlotScript("surface", args.out);
     std::printf("%s", eval::SurfaceSummary(result).c_str());
-    std::printf("written: %s/surface.json, heatmap.ply, surface_histogram.csv/.png, "
-                "surface_cdf.csv/.png\n",
-                args.out.c_str());
+    std::printf(
+        "written: %s/surface.json, heatmap.ply, surface_histogram.csv/.png, "
+        "surface_cdf.csv/.png\n",
+        args.out.c_str());
     return kExitOk;
   }
   TrajectoryReadOptions gt_options, est_options;

@@ -27,8 +27,8 @@ Camera ParseCameraFlag(const std::string& text) {
 }
 
 nlohmann::json CameraJson(const Camera& c) {
-  return {{"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy},
-          {"width", c.width}, {"height", c.height}};
+  return {{"fx", c.fx}, {"fy", c.fy},       {"cx", c.cx},
+          {"cy", c.cy}, {"width", c.width}, {"height", c.height}};
 }
 
 namespace fs = std::filesystem;
@@ -53,7 +53,8 @@ nlohmann::json TrajectoryFacts(const std::string& path) {
 }
 
 void PrintTrajectoryFacts(const nlohmann::json& j) {
-  std::printf("%-34s %-14s %6zu poses  %9.1f m", fs::path(j["path"].get<std::string>()).filename().c_str(),
+  std::printf("%-34s %-14s %6zu poses  %9.1f m",
+              fs::path(j["path"].get<std::string>()).filename().c_str(),
               j["format"].get<std::string>().c_str(), j["poses"].get<std::size_t>(),
               j["length_m"].get<double>());
   if (j.contains("duration_s")) std::printf("  %8.1f s", j["duration_s"].get<double>());
@@ -87,7 +88,8 @@ std::optional<nlohmann::json> StereoPairFacts(const std::string& dir) {
     disp.convertTo(disp_f, CV_32F);
     double lo = 0, hi = 0;
     cv::minMaxLoc(disp_f, &lo, &hi, nullptr, nullptr, disp_f > 0);
-    j[std::string(name)] = {{"min_px", lo}, {"max_px", hi}, {"unknown_px", cv::countNonZero(disp_f <= 0)}};
+    j[std::string(name)] = {
+        {"min_px", lo}, {"max_px", hi}, {"unknown_px", cv::countNonZero(disp_f <= 0)}};
   }
   j["occlusion_mask"] = fs::exists(d / "occlusion.png");
   return j;
@@ -144,10 +146,12 @@ bool InfoOnOtherData(const std::string& path, bool json) {
   }
   if (list.empty()) return false;
   if (json) {
-    std::printf("%s\n", nlohmann::json{{"path", path}, {"type", "trajectories"}, {"files", list},
+    std::printf("%s\n", nlohmann::json{{"path", path},
+                                       {"type", "trajectories"},
+                                       {"files", list},
                                        {"not_trajectories", skipped}}
-                                       .dump(2)
-                                       .c_str());
+                            .dump(2)
+                            .c_str());
     return true;
   }
   std::printf("folder of trajectory files: %s\n", path.c_str());
@@ -230,7 +234,8 @@ int RunInfo(const InfoArgs& args) {
   }
   std::printf("timestamps   %s\n", info.timestamps_source.c_str());
   if (info.frames_dropped_no_pose > 0) {
-    std::printf("dropped      %zu frames without a ground-truth pose\n", info.frames_dropped_no_pose);
+    std::printf("dropped      %zu frames without a ground-truth pose\n",
+                info.frames_dropped_no_pose);
   }
   for (const std::string& note : info.notes) std::printf("note         %s\n", note.c_str());
   return kExitOk;

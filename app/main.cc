@@ -2,8 +2,8 @@
 // exit code (commands.h); nothing here prints a stack trace.
 
 #include <CLI/CLI.hpp>
-#include <cstdio>
 #include <algorithm>
+#include <cstdio>
 #include <exception>
 #include <functional>
 #include <string>
@@ -61,8 +61,8 @@ int main(int argc, char** argv) {
 
   std::vector<std::pair<CLI::App*, const Stub*>> stubs;
   for (const Stub& stub : kStubs) {
-    CLI::App* sub = app.add_subcommand(stub.name, std::string(stub.description) +
-                                                      " [not implemented yet: " + stub.issue + "]");
+    CLI::App* sub = app.add_subcommand(
+        stub.name, std::string(stub.description) + " [not implemented yet: " + stub.issue + "]");
     sub->allow_extras();
     stubs.emplace_back(sub, &stub);
   }
@@ -77,9 +77,8 @@ int main(int argc, char** argv) {
     if (info->parsed()) return dg::cli::RunInfo(info_args);
     if (synth_args.command->parsed()) return dg::cli::RunSynth(synth_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
-    if (bench_args.render->parsed() ||
-        std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
-                    [](CLI::App* s) { return s->parsed(); })) {
+    if (bench_args.render->parsed() || std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
+                                                   [](CLI::App* s) { return s->parsed(); })) {
       return dg::cli::RunBench(bench_args);
     }
     for (const auto& [sub, stub] : stubs) {

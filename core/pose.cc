@@ -54,8 +54,7 @@ Pose PoseFrom3x4(const double* m, const std::string& file, int line, double tole
 }
 
 Pose PoseFromTranslationQuaternion(const Eigen::Vector3d& t, double qx, double qy, double qz,
-                                   double qw, const std::string& file, int line,
-                                   double tolerance) {
+                                   double qw, const std::string& file, int line, double tolerance) {
   Eigen::Quaterniond q(qw, qx, qy, qz);
   if (!t.allFinite() || !q.coeffs().allFinite()) {
     throw InputError(file, line, "pose contains NaN or inf");

@@ -43,9 +43,9 @@ DistanceStats ComputeDistanceStats(std::vector<double> d) {
 }
 
 nlohmann::json ToJson(const DistanceStats& s) {
-  return {{"count", s.count},         {"mean_m", s.mean_m},       {"median_m", s.median_m},
-          {"rms_m", s.rms_m},         {"std_m", s.std_m},         {"min_m", s.min_m},
-          {"max_m", s.max_m},         {"p90_m", s.p90_m},         {"p95_m", s.p95_m},
+  return {{"count", s.count},           {"mean_m", s.mean_m},         {"median_m", s.median_m},
+          {"rms_m", s.rms_m},           {"std_m", s.std_m},           {"min_m", s.min_m},
+          {"max_m", s.max_m},           {"p90_m", s.p90_m},           {"p95_m", s.p95_m},
           {"within_1cm", s.within_1cm}, {"within_2cm", s.within_2cm}, {"within_5cm", s.within_5cm}};
 }
 

@@ -21,9 +21,12 @@ std::string Format(const char* fmt, double a, double b = 0, double c = 0, double
 
 const char* AlignmentName(Alignment a) {
   switch (a) {
-    case Alignment::kNone: return "none";
-    case Alignment::kSe3: return "se3";
-    case Alignment::kSim3: return "sim3";
+    case Alignment::kNone:
+      return "none";
+    case Alignment::kSe3:
+      return "se3";
+    case Alignment::kSim3:
+      return "sim3";
   }
   return "?";
 }
@@ -38,8 +41,9 @@ void WriteSurfaceReport(const std::string& dir, const SurfaceEvalResult& r, cons
   j["completeness"] = ToJson(r.completeness);
   j["definition"] = {
       {"accuracy", "distance of each reconstruction vertex to the nearest GT triangle"},
-      {"completeness", "distance of each area-weighted GT sample to the nearest reconstruction "
-                       "triangle (or point)"}};
+      {"completeness",
+       "distance of each area-weighted GT sample to the nearest reconstruction "
+       "triangle (or point)"}};
   WriteJson(dir + "/surface.json", j);
 
   const double bin = 0.001;
@@ -99,7 +103,8 @@ void WriteTrajectoryReport(const std::string& dir, const TrajectoryErrors& e,
     char buf[256];
     for (std::size_t i = 0; i < pairs.gt.size(); ++i) {
       const Eigen::Vector3d g = pairs.gt[i].translation();
-      const Eigen::Vector3d p = S.block<3, 3>(0, 0) * pairs.est[i].translation() + S.block<3, 1>(0, 3);
+      const Eigen::Vector3d p =
+          S.block<3, 3>(0, 0) * pairs.est[i].translation() + S.block<3, 1>(0, 3);
       std::snprintf(buf, sizeof(buf), "%.9f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
                     pairs.t_ns[i] * 1e-9, e.distance_m[i], g.x(), g.y(), g.z(), p.x(), p.y(), p.z(),
                     e.ate_per_pair_m[i]);
@@ -111,20 +116,21 @@ void WriteTrajectoryReport(const std::string& dir, const TrajectoryErrors& e,
 std::string SurfaceSummary(const SurfaceEvalResult& r) {
   auto line = [](const char* name, const DistanceStats& s) {
     char buf[256];
-    std::snprintf(buf, sizeof(buf),
-                  "%-13s mean %.2f mm  median %.2f mm  rms %.2f mm  p90 %.2f mm  within 1 cm %.1f %%"
-                  "  (%zu points)\n",
-                  name, 1e3 * s.mean_m, 1e3 * s.median_m, 1e3 * s.rms_m, 1e3 * s.p90_m,
-                  100.0 * s.within_1cm, s.count);
+    std::snprintf(
+        buf, sizeof(buf),
+        "%-13s mean %.2f mm  median %.2f mm  rms %.2f mm  p90 %.2f mm  within 1 cm %.1f %%"
+        "  (%zu points)\n",
+        name, 1e3 * s.mean_m, 1e3 * s.median_m, 1e3 * s.rms_m, 1e3 * s.p90_m, 100.0 * s.within_1cm,
+        s.count);
     return std::string(buf);
   };
   return line("accuracy", r.accuracy) + line("completeness", r.completeness);
 }
 
 std::string TrajectorySummary(const TrajectoryErrors& e) {
-  std::string s = Format("pairs %.0f  length %.1f m  ATE rmse %.4f m", static_cast<double>(e.pairs), e.gt_length_m,
-             e.ate_rmse_m) +
-      Format("  RPE %.4f m / %.4f deg per frame", e.rpe_trans_m, e.rpe_rot_deg);
+  std::string s = Format("pairs %.0f  length %.1f m  ATE rmse %.4f m", static_cast<double>(e.pairs),
+                         e.gt_length_m, e.ate_rmse_m) +
+                  Format("  RPE %.4f m / %.4f deg per frame", e.rpe_trans_m, e.rpe_rot_deg);
   if (e.t_rel_pct) {
     s += Format("  KITTI t_rel %.3f %%  r_rel %.4f deg/100m", *e.t_rel_pct, *e.r_rel_deg_per_100m);
   } else {

@@ -9,7 +9,6 @@
 #include <tbb/parallel_for.h>
 
 #include <Eigen/Geometry>
-
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -44,7 +43,8 @@ std::vector<Triangle3> Triangles(const Mesh& mesh) {
 
 }  // namespace
 
-std::vector<Eigen::Vector3d> SampleSurface(const Mesh& mesh, std::size_t count, std::uint64_t seed) {
+std::vector<Eigen::Vector3d> SampleSurface(const Mesh& mesh, std::size_t count,
+                                           std::uint64_t seed) {
   std::vector<double> cumulative;
   cumulative.reserve(mesh.faces.size());
   double total = 0.0;
@@ -55,7 +55,8 @@ std::vector<Eigen::Vector3d> SampleSurface(const Mesh& mesh, std::size_t count, 
     total += 0.5 * (b - a).cross(c - a).norm();
     cumulative.push_back(total);
   }
-  if (!(total > 0.0)) throw std::invalid_argument("mesh has no triangle of positive area to sample");
+  if (!(total > 0.0))
+    throw std::invalid_argument("mesh has no triangle of positive area to sample");
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   std::vector<Eigen::Vector3d> samples(count);
@@ -71,7 +72,8 @@ std::vector<Eigen::Vector3d> SampleSurface(const Mesh& mesh, std::size_t count, 
       v = 1.0 - v;
     }
     const Eigen::Vector3d a = mesh.vertices[f[0]].cast<double>();
-    s = a + u * (mesh.vertices[f[1]].cast<double>() - a) + v * (mesh.vertices[f[2]].cast<double>() - a);
+    s = a + u * (mesh.vertices[f[1]].cast<double>() - a) +
+        v * (mesh.vertices[f[2]].cast<double>() - a);
   }
   return samples;
 }

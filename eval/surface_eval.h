@@ -19,8 +19,8 @@ struct SurfaceEvalOptions {
 };
 
 struct SurfaceEvalResult {
-  DistanceStats accuracy;       ///< reconstruction -> GT
-  DistanceStats completeness;   ///< GT samples -> reconstruction
+  DistanceStats accuracy;                        ///< reconstruction -> GT
+  DistanceStats completeness;                    ///< GT samples -> reconstruction
   std::vector<double> accuracy_distances_m;      ///< one per reconstruction vertex
   std::vector<double> completeness_distances_m;  ///< one per GT sample
 };

@@ -13,14 +13,15 @@ Alignment ParseAlignment(const std::string& name) {
   if (name == "none") return Alignment::kNone;
   if (name == "se3") return Alignment::kSe3;
   if (name == "sim3") return Alignment::kSim3;
-  throw InputError(ErrorContext{"", 0, "align"}, "unknown alignment '" + name + "' (se3 | sim3 | none)");
+  throw InputError(ErrorContext{"", 0, "align"},
+                   "unknown alignment '" + name + "' (se3 | sim3 | none)");
 }
 
 AssociatedPoses AssociateByIndex(const Trajectory& gt, const Trajectory& est, bool allow_prefix) {
   if (gt.size() != est.size() && !allow_prefix) {
-    throw InputError(ErrorContext{"", 0, "est"},
-                     "pose count " + std::to_string(est.size()) + " differs from the ground truth's " +
-                         std::to_string(gt.size()));
+    throw InputError(ErrorContext{"", 0, "est"}, "pose count " + std::to_string(est.size()) +
+                                                     " differs from the ground truth's " +
+                                                     std::to_string(gt.size()));
   }
   AssociatedPoses out;
   const std::size_t n = std::min(gt.size(), est.size());
@@ -70,7 +71,8 @@ std::size_t KittiRelativeErrors(const AssociatedPoses& p, double* t_rel, double*
   std::size_t count = 0;
   for (std::size_t first = 0; first < n; first += kStep) {
     for (double len : kLengths) {
-      // Last frame: the first whose distance from `first` reaches `len` (devkit lastFrameFromSegmentLength).
+      // Last frame: the first whose distance from `first` reaches `len` (devkit
+      // lastFrameFromSegmentLength).
       std::size_t last = first;
       while (last < n && dist[last] <= dist[first] + len) ++last;
       if (last >= n) continue;
@@ -118,7 +120,8 @@ TrajectoryErrors EvaluateTrajectory(const AssociatedPoses& input, Alignment alig
     sum2 += err * err;
     e.ate_max_m = std::max(e.ate_max_m, err);
     if (i > 0) {
-      e.distance_m[i] = e.distance_m[i - 1] + (p.gt[i].translation() - p.gt[i - 1].translation()).norm();
+      e.distance_m[i] =
+          e.distance_m[i - 1] + (p.gt[i].translation() - p.gt[i - 1].translation()).norm();
     }
   }
   e.ate_rmse_m = std::sqrt(sum2 / e.pairs);

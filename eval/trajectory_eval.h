@@ -31,19 +31,19 @@ Eigen::Matrix4d Align(const AssociatedPoses& pairs, Alignment alignment, double*
 
 struct TrajectoryErrors {
   std::size_t pairs = 0;
-  double ate_rmse_m = 0.0;       ///< RMSE of position errors after alignment
+  double ate_rmse_m = 0.0;  ///< RMSE of position errors after alignment
   double ate_mean_m = 0.0;
   double ate_max_m = 0.0;
-  double scale = 1.0;            ///< scale of the Sim(3) alignment (1 otherwise)
-  double rpe_trans_m = 0.0;      ///< RMSE of per-frame relative translation error
-  double rpe_rot_deg = 0.0;      ///< RMSE of per-frame relative rotation error
-  double rpe_trans_per_m = 0.0;  ///< sum of per-frame translation errors / GT distance travelled
-  std::optional<double> t_rel_pct;           ///< KITTI devkit, null when shorter than 100 m
+  double scale = 1.0;               ///< scale of the Sim(3) alignment (1 otherwise)
+  double rpe_trans_m = 0.0;         ///< RMSE of per-frame relative translation error
+  double rpe_rot_deg = 0.0;         ///< RMSE of per-frame relative rotation error
+  double rpe_trans_per_m = 0.0;     ///< sum of per-frame translation errors / GT distance travelled
+  std::optional<double> t_rel_pct;  ///< KITTI devkit, null when shorter than 100 m
   std::optional<double> r_rel_deg_per_100m;  ///< KITTI devkit, null when shorter than 100 m
   std::size_t kitti_segments = 0;
   double gt_length_m = 0.0;
-  std::vector<double> ate_per_pair_m;   ///< after alignment, one per pair
-  std::vector<double> distance_m;       ///< GT distance travelled at each pair
+  std::vector<double> ate_per_pair_m;  ///< after alignment, one per pair
+  std::vector<double> distance_m;      ///< GT distance travelled at each pair
 };
 
 /// All metrics. Relative metrics (RPE, t_rel, r_rel) do not depend on the alignment except for the
@@ -53,6 +53,7 @@ TrajectoryErrors EvaluateTrajectory(const AssociatedPoses& pairs, Alignment alig
 /// KITTI devkit (evaluate_odometry.cpp): segments of 100, 200, ..., 800 m starting every 10th
 /// frame; error of each segment = inv(delta_est) * delta_gt; t_rel = mean |t_err| / length,
 /// r_rel = mean angle(R_err) / length. Returns the number of segments (0 when too short).
-std::size_t KittiRelativeErrors(const AssociatedPoses& pairs, double* t_rel, double* r_rel_rad_per_m);
+std::size_t KittiRelativeErrors(const AssociatedPoses& pairs, double* t_rel,
+                                double* r_rel_rad_per_m);
 
 }  // namespace dg::eval

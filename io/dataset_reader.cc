@@ -15,10 +15,14 @@ namespace dg {
 
 const char* DatasetTypeName(DatasetType type) {
   switch (type) {
-    case DatasetType::kKitti: return "kitti";
-    case DatasetType::kTum: return "tum";
-    case DatasetType::kSevenScenes: return "7scenes";
-    case DatasetType::kPosedDepth: return "posed_depth";
+    case DatasetType::kKitti:
+      return "kitti";
+    case DatasetType::kTum:
+      return "tum";
+    case DatasetType::kSevenScenes:
+      return "7scenes";
+    case DatasetType::kPosedDepth:
+      return "posed_depth";
   }
   return "?";
 }
@@ -28,8 +32,9 @@ DatasetType ParseDatasetType(const std::string& name) {
                            DatasetType::kPosedDepth}) {
     if (name == DatasetTypeName(type)) return type;
   }
-  throw InputError(ErrorContext{"", 0, "format"},
-                   "unknown dataset format '" + name + "'; expected kitti, tum, 7scenes or posed_depth");
+  throw InputError(
+      ErrorContext{"", 0, "format"},
+      "unknown dataset format '" + name + "'; expected kitti, tum, 7scenes or posed_depth");
 }
 
 namespace {
@@ -87,10 +92,14 @@ std::unique_ptr<DatasetReader> OpenDataset(const std::string& path, const Datase
                                            std::optional<DatasetType> type) {
   const DatasetType resolved = type ? *type : DetectDatasetType(path);
   switch (resolved) {
-    case DatasetType::kKitti: return std::make_unique<KittiReader>(path, options);
-    case DatasetType::kTum: return std::make_unique<TumReader>(path, options);
-    case DatasetType::kSevenScenes: return std::make_unique<SevenScenesReader>(path, options);
-    case DatasetType::kPosedDepth: return std::make_unique<PosedDepthReader>(path, options);
+    case DatasetType::kKitti:
+      return std::make_unique<KittiReader>(path, options);
+    case DatasetType::kTum:
+      return std::make_unique<TumReader>(path, options);
+    case DatasetType::kSevenScenes:
+      return std::make_unique<SevenScenesReader>(path, options);
+    case DatasetType::kPosedDepth:
+      return std::make_unique<PosedDepthReader>(path, options);
   }
   throw InputError(path, "unknown dataset type");
 }

@@ -48,16 +48,16 @@ struct DatasetOptions {
 /// Static facts about an opened dataset, known without decoding every image.
 struct DatasetInfo {
   DatasetType type = DatasetType::kKitti;
-  std::string path;                  ///< the dataset folder (or manifest file)
+  std::string path;  ///< the dataset folder (or manifest file)
   std::size_t num_frames = 0;
-  Camera camera;                     ///< camera of depth / left image
-  std::optional<StereoRig> stereo;   ///< set for stereo datasets
-  bool has_depth = false;            ///< frames carry metric depth
-  bool has_color = false;            ///< frames carry colour images
-  bool has_poses = false;            ///< frames carry supplied / ground-truth poses
-  std::string intrinsics_source;     ///< where the intrinsics came from (file, config, preset name)
-  std::string depth_encoding;        ///< e.g. "png16 / 5000", "png16 mm", "stereo"; empty if no depth
-  std::string timestamps_source;     ///< e.g. "times.txt", "depth.txt", "frame index * 0.1 s"
+  Camera camera;                    ///< camera of depth / left image
+  std::optional<StereoRig> stereo;  ///< set for stereo datasets
+  bool has_depth = false;           ///< frames carry metric depth
+  bool has_color = false;           ///< frames carry colour images
+  bool has_poses = false;           ///< frames carry supplied / ground-truth poses
+  std::string intrinsics_source;    ///< where the intrinsics came from (file, config, preset name)
+  std::string depth_encoding;     ///< e.g. "png16 / 5000", "png16 mm", "stereo"; empty if no depth
+  std::string timestamps_source;  ///< e.g. "times.txt", "depth.txt", "frame index * 0.1 s"
   /// TUM/ICL with ground truth: frames left out because no pose lies within the tolerance.
   std::size_t frames_dropped_no_pose = 0;
   /// Facts the user should know (defaults applied, frames dropped), one sentence each.

@@ -35,9 +35,9 @@ std::vector<unsigned char> ReadFileBytes(const std::string& path) {
 bool TailContains(const std::vector<unsigned char>& bytes, const std::string& pattern,
                   std::size_t window) {
   const std::size_t start = bytes.size() > window ? bytes.size() - window : 0;
-  const auto it = std::search(bytes.begin() + static_cast<std::ptrdiff_t>(start), bytes.end(),
-                              pattern.begin(), pattern.end(),
-                              [](unsigned char a, char b) { return a == static_cast<unsigned char>(b); });
+  const auto it = std::search(
+      bytes.begin() + static_cast<std::ptrdiff_t>(start), bytes.end(), pattern.begin(),
+      pattern.end(), [](unsigned char a, char b) { return a == static_cast<unsigned char>(b); });
   return it != bytes.end();
 }
 
@@ -63,7 +63,8 @@ std::string LowerExtension(const fs::path& p) {
 }
 
 bool AllDigits(const std::string& s) {
-  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+  return !s.empty() &&
+         std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
 }
 
 std::string StripLeadingZeros(const std::string& s) {
@@ -100,14 +101,30 @@ cv::Mat ReadImageUnchanged(const std::string& path) {
 std::string DescribeMatType(int type) {
   std::string depth;
   switch (CV_MAT_DEPTH(type)) {
-    case CV_8U: depth = "8-bit unsigned"; break;
-    case CV_8S: depth = "8-bit signed"; break;
-    case CV_16U: depth = "16-bit unsigned"; break;
-    case CV_16S: depth = "16-bit signed"; break;
-    case CV_32S: depth = "32-bit integer"; break;
-    case CV_32F: depth = "32-bit float"; break;
-    case CV_64F: depth = "64-bit float"; break;
-    default: depth = "unknown depth"; break;
+    case CV_8U:
+      depth = "8-bit unsigned";
+      break;
+    case CV_8S:
+      depth = "8-bit signed";
+      break;
+    case CV_16U:
+      depth = "16-bit unsigned";
+      break;
+    case CV_16S:
+      depth = "16-bit signed";
+      break;
+    case CV_32S:
+      depth = "32-bit integer";
+      break;
+    case CV_32F:
+      depth = "32-bit float";
+      break;
+    case CV_64F:
+      depth = "64-bit float";
+      break;
+    default:
+      depth = "unknown depth";
+      break;
   }
   const int channels = CV_MAT_CN(type);
   return depth + ", " + std::to_string(channels) + (channels == 1 ? " channel" : " channels");
@@ -132,7 +149,8 @@ void ReadGrayAndColor(const std::string& path, cv::Mat* gray, cv::Mat* color) {
       if (color) cv::cvtColor(image, *color, cv::COLOR_BGRA2BGR);
       break;
     default:
-      throw InputError(path, "expected a grey or colour image, got " + DescribeMatType(image.type()));
+      throw InputError(path,
+                       "expected a grey or colour image, got " + DescribeMatType(image.type()));
   }
 }
 
@@ -147,18 +165,24 @@ void RequireImageSize(const cv::Mat& image, int width, int height, const std::st
 
 const char* DepthEncodingName(DepthEncoding encoding) {
   switch (encoding) {
-    case DepthEncoding::kLinear: return "linear";
-    case DepthEncoding::kInverse: return "inverse";
-    case DepthEncoding::kDisparity: return "disparity";
-    case DepthEncoding::kKinectRaw: return "kinect_raw";
-    case DepthEncoding::kFloat32: return "float32";
+    case DepthEncoding::kLinear:
+      return "linear";
+    case DepthEncoding::kInverse:
+      return "inverse";
+    case DepthEncoding::kDisparity:
+      return "disparity";
+    case DepthEncoding::kKinectRaw:
+      return "kinect_raw";
+    case DepthEncoding::kFloat32:
+      return "float32";
   }
   return "?";
 }
 
 bool ParseDepthEncoding(const std::string& name, DepthEncoding* encoding) {
-  for (DepthEncoding e : {DepthEncoding::kLinear, DepthEncoding::kInverse, DepthEncoding::kDisparity,
-                          DepthEncoding::kKinectRaw, DepthEncoding::kFloat32}) {
+  for (DepthEncoding e :
+       {DepthEncoding::kLinear, DepthEncoding::kInverse, DepthEncoding::kDisparity,
+        DepthEncoding::kKinectRaw, DepthEncoding::kFloat32}) {
     if (name == DepthEncodingName(e)) {
       *encoding = e;
       return true;
@@ -171,11 +195,15 @@ std::string DescribeDepthDecoding(const DepthDecoding& d) {
   const std::string s = FormatNumber(d.scale);
   std::string text;
   switch (d.encoding) {
-    case DepthEncoding::kLinear: text = "linear, z = " + s + " * v m"; break;
-    case DepthEncoding::kInverse: text = "inverse, z = " + s + " / v m"; break;
+    case DepthEncoding::kLinear:
+      text = "linear, z = " + s + " * v m";
+      break;
+    case DepthEncoding::kInverse:
+      text = "inverse, z = " + s + " / v m";
+      break;
     case DepthEncoding::kDisparity:
-      text = "disparity, z = fx * B / (" + s + " * v) m with fx " + FormatNumber(d.fx) +
-             " px, B " + FormatNumber(d.baseline_m) + " m";
+      text = "disparity, z = fx * B / (" + s + " * v) m with fx " + FormatNumber(d.fx) + " px, B " +
+             FormatNumber(d.baseline_m) + " m";
       break;
     case DepthEncoding::kKinectRaw:
       text = "kinect_raw, z = 1 / (v * -0.0030711016 + 3.3309495161) m, v < 2047";

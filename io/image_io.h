@@ -66,7 +66,8 @@ cv::Mat ReadDepthImage(const std::string& path, const DepthDecoding& decoding);
 /// Regular files in `dir` whose extension (lower-cased) is one of `extensions` (".png", ...),
 /// as full paths sorted by name (numerically when every stem is a number, so "10.png" follows
 /// "9.png"). Throws InputError(dir) when `dir` is not a readable folder.
-std::vector<std::string> ListFiles(const std::string& dir, const std::vector<std::string>& extensions);
+std::vector<std::string> ListFiles(const std::string& dir,
+                                   const std::vector<std::string>& extensions);
 
 /// A frame whose images are deep copies (cv::Mat shares pixels otherwise); readers keep the first
 /// frame they decode at open time and hand out copies, so nothing is decoded twice.

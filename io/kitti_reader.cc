@@ -47,15 +47,17 @@ ProjectionMatrix ParseProjection(const std::string& path, const TextLine& line, 
   const double fx = m.p[0];
   const double fy = m.p[5];
   if (!(fx > 0.0) || !(fy > 0.0)) {
-    throw InputError(path, line.number, name + " focal lengths must be positive (fx = P[0,0], fy = P[1,1])");
+    throw InputError(path, line.number,
+                     name + " focal lengths must be positive (fx = P[0,0], fy = P[1,1])");
   }
   // A rectified pinhole projection K [I | t]: no skew, P[1,0] = 0, third row (0 0 1 tz).
   const double tol = 1e-6;
   if (std::abs(m.p[1]) > tol * fx || std::abs(m.p[4]) > tol * fy || std::abs(m.p[8]) > tol ||
       std::abs(m.p[9]) > tol || std::abs(m.p[10] - 1.0) > tol) {
     throw InputError(path, line.number,
-                     name + " is not a rectified projection matrix K [I | t] (expected P[0,1] = "
-                            "P[1,0] = 0 and third row 0 0 1 tz)");
+                     name +
+                         " is not a rectified projection matrix K [I | t] (expected P[0,1] = "
+                         "P[1,0] = 0 and third row 0 0 1 tz)");
   }
   return m;
 }
@@ -135,9 +137,9 @@ StereoRig ReadKittiCalibration(const std::string& path, int left_index,
   const double rel = 1e-6;
   if (std::abs(right.p[0] - fx) > rel * fx || std::abs(right.p[5] - left.p[5]) > rel * fx ||
       std::abs(right.p[6] - left.p[6]) > 1e-3) {
-    throw InputError(path, right.line,
-                     left.name + " and " + right.name +
-                         " differ in fx, fy or cy: not a rectified stereo pair");
+    throw InputError(
+        path, right.line,
+        left.name + " and " + right.name + " differ in fx, fy or cy: not a rectified stereo pair");
   }
   StereoRig rig;
   rig.left = CameraFromProjection(left);
@@ -177,8 +179,9 @@ KittiReader::KittiReader(const std::string& folder, const DatasetOptions& option
     }
   }
   if (!pair) {
-    throw InputError(folder, "no KITTI image folders (looked for image_0/ image_1/, image_2/ "
-                             "image_3/, image_l/ image_r/)");
+    throw InputError(folder,
+                     "no KITTI image folders (looked for image_0/ image_1/, image_2/ "
+                     "image_3/, image_l/ image_r/)");
   }
   const std::string left_dir = (fs::path(folder) / pair->left).string();
   const std::string right_dir = (fs::path(folder) / pair->right).string();
@@ -294,7 +297,8 @@ Frame KittiReader::Decode(std::size_t index) const {
   const Camera& c = info_.camera;
   const std::string expected = "size of the first frame";
   RequireImageSize(frame.gray, c.width, c.height, left_paths_[index], "left image", expected);
-  RequireImageSize(frame.gray_right, c.width, c.height, right_paths_[index], "right image", expected);
+  RequireImageSize(frame.gray_right, c.width, c.height, right_paths_[index], "right image",
+                   expected);
   if (poses_) frame.T_w_c = (*poses_)[index].T_w_c;
   return frame;
 }

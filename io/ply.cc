@@ -10,12 +10,14 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <initializer_list>
 #include <limits>
 #include <optional>
 #include <stdexcept>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -248,13 +250,13 @@ Header ParseHeader(const std::string& path, std::string_view data) {
 // Slots of the vertex values array.
 enum VertexSlot { kX, kY, kZ, kRed, kGreen, kBlue, kNx, kNy, kNz, kNumVertexSlots };
 
-constexpr int kSkip = -1;
+constexpr int kSkip = -1;       // property not used
+constexpr int kListSlot = 100;  // the face's vertex index list
 
 struct ElementPlan {
   const Element* element = nullptr;
   std::vector<int> slot;  ///< per property: a VertexSlot, kListSlot, or kSkip
 };
-constexpr int kListSlot = 100;  // the face's vertex index list
 
 int FindProperty(const Element& element, std::initializer_list<const char*> names) {
   for (const char* name : names) {
@@ -369,15 +371,14 @@ ElementPlan PlanSkip(const Element& element) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Turning one record's values into mesh data (shared by the binary and ASCII
-// paths)
+// Turning one record's values into mesh data (shared by the binary and ASCII paths)
 
 class MeshBuilder {
  public:
   MeshBuilder(const std::string& path, const VertexLayout& layout, std::int64_t num_vertices)
       : path_(path), layout_(layout), num_vertices_(num_vertices) {}
 
-  /// `where` is the line (ASCII) or 0 (binary) for error messages.
+  /// `line` is the file line (ASCII) or 0 (binary), for error messages.
   void AddVertex(const double* v, std::int64_t index, int line, Mesh* mesh) const {
     if (!std::isfinite(v[kX]) || !std::isfinite(v[kY]) || !std::isfinite(v[kZ])) {
       throw InputError(path_, line,
@@ -443,8 +444,7 @@ std::size_t MinRecordBytes(const Element& element) {
   return bytes;
 }
 
-/// True when `plan` skips every property and the element has no lists (a bulk
-/// skip).
+/// True when `plan` skips every property and the element has no lists (a bulk skip).
 bool IsFixedSizeSkip(const ElementPlan& plan) {
   for (std::size_t k = 0; k < plan.slot.size(); ++k) {
     if (plan.slot[k] != kSkip || plan.element->properties[k].is_list) return false;
@@ -493,7 +493,7 @@ class BinaryBody {
         end_(data.data() + data.size()),
         swap_(swap) {}
 
-  /// Reads `element.count` records; calls on_record(values, list, index) after
+  /// Reads `element.count` records; calls on_record(values, list, record index, line 0) after
   /// each one.
   template <typename OnRecord>
   void Read(const ElementPlan& plan, double* values, std::vector<double>* list,
@@ -657,14 +657,24 @@ class AsciiBody {
     if (type == ScalarType::kFloat32) {
       float value = 0.0f;
       const auto [ptr, ec] = std::from_chars(first, last, value);
-      if (ec == std::errc::result_out_of_range) fail("is out of range for float");
+      if (ec == std::errc::result_out_of_range && ptr == last) {
+        // Underflow (e.g. 1e-50 written by a double-precision tool) reads as 0 or a denormal;
+        // overflow is an error.
+        const double wide = std::strtod(std::string(first, last).c_str(), nullptr);
+        if (std::abs(wide) > std::numeric_limits<float>::max()) fail("is out of range for float");
+        return static_cast<float>(wide);
+      }
       if (ec != std::errc() || ptr != last) fail("is not a number");
       return value;
     }
     if (type == ScalarType::kFloat64) {
       double value = 0.0;
       const auto [ptr, ec] = std::from_chars(first, last, value);
-      if (ec == std::errc::result_out_of_range) fail("is out of range for double");
+      if (ec == std::errc::result_out_of_range && ptr == last) {
+        const double wide = std::strtod(std::string(first, last).c_str(), nullptr);
+        if (std::isinf(wide)) fail("is out of range for double");
+        return wide;  // underflow: 0 or a denormal
+      }
       if (ec != std::errc() || ptr != last) fail("is not a number");
       return value;
     }
@@ -792,9 +802,8 @@ void ReadBody(const std::string& path, const Header& header, Body* body, std::si
   const ElementPlan face_plan = face ? PlanFace(path, *face) : ElementPlan{};
   const MeshBuilder builder(path, layout, vertex->count);
 
-  // Reserve no more than the body can hold, so that a lying header cannot
-  // exhaust memory. An ASCII value takes at least two bytes (a digit and a
-  // separator).
+  // Reserve no more than the body can hold, so that a lying header cannot exhaust memory. An
+  // ASCII value takes at least two bytes (a digit and a separator).
   auto capacity = [&](const Element& e) {
     const std::size_t record_bytes = ascii ? 2 * e.properties.size() : MinRecordBytes(e);
     const std::size_t most = body_bytes / std::max<std::size_t>(record_bytes, 1) + 1;
@@ -924,8 +933,7 @@ void WriteAsciiBody(std::ostream& out, const Mesh& mesh) {
   for (std::size_t i = 0; i < mesh.vertices.size(); ++i) {
     for (int k = 0; k < 3; ++k) {
       if (k > 0) text += ' ';
-      append(mesh.vertices[i][k]);  // shortest form that reads back to the same
-                                    // float
+      append(mesh.vertices[i][k]);  // shortest form that reads back to the same float
     }
     if (mesh.HasColors()) {
       for (int k = 0; k < 3; ++k) {

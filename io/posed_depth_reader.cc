@@ -19,13 +19,13 @@ namespace dg {
 
 namespace {
 
-const std::vector<std::string> kTopLevelKeys = {
-    "depth_dir",  "color_dir",  "intrinsics",     "poses",      "pose_format",
-    "pose_convention", "depth_encoding", "depth_scale", "baseline_m", "invalid_values",
-    "timestamps", "frame_period_s"};
+const std::vector<std::string> kTopLevelKeys = {"depth_dir",      "color_dir",   "intrinsics",
+                                                "poses",          "pose_format", "pose_convention",
+                                                "depth_encoding", "depth_scale", "baseline_m",
+                                                "invalid_values", "timestamps",  "frame_period_s"};
 const std::vector<std::string> kIntrinsicsKeys = {"fx", "fy", "cx", "cy", "width", "height"};
-const std::vector<std::string> kPoseFormats = {"auto", "tum", "kitti", "kitti_stamped", "euroc",
-                                               "matrix4x4_per_file"};
+const std::vector<std::string> kPoseFormats = {"auto",          "tum",   "kitti",
+                                               "kitti_stamped", "euroc", "matrix4x4_per_file"};
 const std::vector<std::string> kDepthExtensions = {".png", ".tif", ".tiff", ".pfm"};
 const std::vector<std::string> kColorExtensions = {".png", ".jpg", ".jpeg", ".bmp", ".ppm"};
 
@@ -199,8 +199,9 @@ PosedDepthManifest ReadPosedDepthManifest(const std::string& manifest_path) {
   if (const YAML::Node* n = optional("pose_convention")) {
     const std::string convention = values.String(*n, "pose_convention");
     if (convention != "camera_to_world" && convention != "world_to_camera") {
-      values.Fail(*n, "pose_convention",
-                  "unknown value '" + convention + "'; expected camera_to_world or world_to_camera");
+      values.Fail(
+          *n, "pose_convention",
+          "unknown value '" + convention + "'; expected camera_to_world or world_to_camera");
     }
     m.poses_are_world_to_camera = convention == "world_to_camera";
   }
@@ -238,7 +239,8 @@ PosedDepthManifest ReadPosedDepthManifest(const std::string& manifest_path) {
     if (n->IsScalar()) {
       m.depth.invalid_values.push_back(values.Number(*n, "invalid_values"));
     } else if (n->IsSequence()) {
-      for (const YAML::Node& v : *n) m.depth.invalid_values.push_back(values.Number(v, "invalid_values"));
+      for (const YAML::Node& v : *n)
+        m.depth.invalid_values.push_back(values.Number(v, "invalid_values"));
     } else {
       values.Fail(*n, "invalid_values", "expected a number or a list of numbers");
     }
@@ -258,8 +260,9 @@ PosedDepthReader::PosedDepthReader(const std::string& path, const DatasetOptions
   if (!fs::exists(path, ec)) throw InputError(path, "dataset path is missing");
   const std::string manifest_path = FindPosedDepthManifest(path);
   if (manifest_path.empty()) {
-    throw InputError(path, "no posed-depth manifest (a .yaml / .yml file, or posed_depth.yaml or "
-                           "manifest.yaml in the folder)");
+    throw InputError(path,
+                     "no posed-depth manifest (a .yaml / .yml file, or posed_depth.yaml or "
+                     "manifest.yaml in the folder)");
   }
   manifest_ = ReadPosedDepthManifest(manifest_path);
   const PosedDepthManifest& m = manifest_;

@@ -15,16 +15,16 @@ namespace dg {
 /// The manifest's content, paths resolved against the manifest's folder.
 struct PosedDepthManifest {
   std::string manifest_path;
-  std::string depth_dir;                  ///< required
-  std::string color_dir;                  ///< optional; empty when absent
-  Camera camera;                          ///< required `intrinsics`
-  std::string poses_path;                 ///< required: a file, or a folder for matrix4x4_per_file
+  std::string depth_dir;   ///< required
+  std::string color_dir;   ///< optional; empty when absent
+  Camera camera;           ///< required `intrinsics`
+  std::string poses_path;  ///< required: a file, or a folder for matrix4x4_per_file
   /// tum | kitti | kitti_stamped | euroc | matrix4x4_per_file | auto (default: auto = detect)
   std::string pose_format = "auto";
   bool poses_are_world_to_camera = false;  ///< `pose_convention: world_to_camera`
-  DepthDecoding depth;                     ///< depth_encoding, depth_scale, baseline_m, invalid_values
-  std::string timestamps_path;             ///< optional times file (seconds per line)
-  double frame_period_s = 1.0 / 30.0;      ///< used when nothing gives timestamps
+  DepthDecoding depth;                 ///< depth_encoding, depth_scale, baseline_m, invalid_values
+  std::string timestamps_path;         ///< optional times file (seconds per line)
+  double frame_period_s = 1.0 / 30.0;  ///< used when nothing gives timestamps
 };
 
 /// Parses and checks a manifest. Throws InputError(manifest, line, key) for YAML syntax errors, an

@@ -168,9 +168,8 @@ Frame SevenScenesReader::Decode(std::size_t index, cv::Mat raw) const {
   frame.source = depth_path;
   if (raw.empty()) raw = ReadImageUnchanged(depth_path);
   if (raw.type() != CV_16UC1) {
-    throw InputError(depth_path,
-                     "expected a 16-bit single-channel depth PNG in millimetres, got " +
-                         DescribeMatType(raw.type()));
+    throw InputError(depth_path, "expected a 16-bit single-channel depth PNG in millimetres, got " +
+                                     DescribeMatType(raw.type()));
   }
   const Camera& c = info_.camera;
   RequireImageSize(raw, c.width, c.height, depth_path, "depth image", "size of the first frame");

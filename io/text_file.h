@@ -14,7 +14,7 @@ struct TextLine {
 };
 
 struct TextFileOptions {
-  bool skip_comments = true;  ///< drop lines whose first non-blank character is '#'
+  bool skip_comments = true;     ///< drop lines whose first non-blank character is '#'
   bool comma_separated = false;  ///< also split on ',' (EuRoC csv)
 };
 

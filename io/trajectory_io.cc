@@ -15,23 +15,29 @@ namespace dg {
 
 const char* TrajectoryFormatName(TrajectoryFormat format) {
   switch (format) {
-    case TrajectoryFormat::kAuto: return "auto";
-    case TrajectoryFormat::kKitti: return "kitti";
-    case TrajectoryFormat::kKittiStamped: return "kitti_stamped";
-    case TrajectoryFormat::kTum: return "tum";
-    case TrajectoryFormat::kEuroc: return "euroc";
+    case TrajectoryFormat::kAuto:
+      return "auto";
+    case TrajectoryFormat::kKitti:
+      return "kitti";
+    case TrajectoryFormat::kKittiStamped:
+      return "kitti_stamped";
+    case TrajectoryFormat::kTum:
+      return "tum";
+    case TrajectoryFormat::kEuroc:
+      return "euroc";
   }
   return "?";
 }
 
 TrajectoryFormat ParseTrajectoryFormat(const std::string& name) {
-  for (TrajectoryFormat f : {TrajectoryFormat::kAuto, TrajectoryFormat::kKitti,
-                             TrajectoryFormat::kKittiStamped, TrajectoryFormat::kTum,
-                             TrajectoryFormat::kEuroc}) {
+  for (TrajectoryFormat f :
+       {TrajectoryFormat::kAuto, TrajectoryFormat::kKitti, TrajectoryFormat::kKittiStamped,
+        TrajectoryFormat::kTum, TrajectoryFormat::kEuroc}) {
     if (name == TrajectoryFormatName(f)) return f;
   }
-  throw InputError(ErrorContext{"", 0, "trajectory format"},
-                   "unknown format '" + name + "'; expected auto, kitti, kitti_stamped, tum or euroc");
+  throw InputError(
+      ErrorContext{"", 0, "trajectory format"},
+      "unknown format '" + name + "'; expected auto, kitti, kitti_stamped, tum or euroc");
 }
 
 TimeNs ParseSecondsToNs(const std::string& token, const std::string& path, int line,
@@ -41,11 +47,13 @@ TimeNs ParseSecondsToNs(const std::string& token, const std::string& path, int l
   bool negative = false;
   if (i < token.size() && (token[i] == '+' || token[i] == '-')) negative = token[i++] == '-';
   std::string int_digits, frac_digits;
-  while (i < token.size() && std::isdigit(static_cast<unsigned char>(token[i]))) int_digits += token[i++];
+  while (i < token.size() && std::isdigit(static_cast<unsigned char>(token[i])))
+    int_digits += token[i++];
   bool plain = true;
   if (i < token.size() && token[i] == '.') {
     ++i;
-    while (i < token.size() && std::isdigit(static_cast<unsigned char>(token[i]))) frac_digits += token[i++];
+    while (i < token.size() && std::isdigit(static_cast<unsigned char>(token[i])))
+      frac_digits += token[i++];
   }
   if (i != token.size() || (int_digits.empty() && frac_digits.empty())) plain = false;
   const std::size_t first_nonzero = int_digits.find_first_not_of('0');
@@ -65,14 +73,15 @@ TimeNs ParseSecondsToNs(const std::string& token, const std::string& path, int l
     return negative ? -ns : ns;
   }
   const double seconds = ParseDoubleToken(token, path, line, what);
-  if (std::abs(seconds) > 9.2e9) throw InputError(path, line, what + " '" + token + "' is out of range");
+  if (std::abs(seconds) > 9.2e9)
+    throw InputError(path, line, what + " '" + token + "' is out of range");
   return SecondsToNs(seconds);
 }
 
 std::string FormatNsAsSeconds(TimeNs t_ns) {
   const bool negative = t_ns < 0;
-  const unsigned long long magnitude =
-      negative ? 0ULL - static_cast<unsigned long long>(t_ns) : static_cast<unsigned long long>(t_ns);
+  const unsigned long long magnitude = negative ? 0ULL - static_cast<unsigned long long>(t_ns)
+                                                : static_cast<unsigned long long>(t_ns);
   char buffer[48];
   std::snprintf(buffer, sizeof(buffer), "%s%llu.%09llu", negative ? "-" : "",
                 magnitude / static_cast<unsigned long long>(kNsPerSecond),
@@ -88,15 +97,18 @@ TrajectoryFormat DetectTrajectoryFormat(const std::string& path) {
     if (token.find(',') != std::string::npos) return TrajectoryFormat::kEuroc;
   }
   switch (first.tokens.size()) {
-    case 12: return TrajectoryFormat::kKitti;
-    case 13: return TrajectoryFormat::kKittiStamped;
-    case 8: return TrajectoryFormat::kTum;
+    case 12:
+      return TrajectoryFormat::kKitti;
+    case 13:
+      return TrajectoryFormat::kKittiStamped;
+    case 8:
+      return TrajectoryFormat::kTum;
     default:
-      throw InputError(path, first.number,
-                       "cannot detect the trajectory format: " +
-                           std::to_string(first.tokens.size()) +
-                           " fields (expected 12 KITTI, 13 timestamp + KITTI, 8 TUM, or "
-                           "comma-separated EuRoC)");
+      throw InputError(
+          path, first.number,
+          "cannot detect the trajectory format: " + std::to_string(first.tokens.size()) +
+              " fields (expected 12 KITTI, 13 timestamp + KITTI, 8 TUM, or "
+              "comma-separated EuRoC)");
   }
 }
 
@@ -110,8 +122,9 @@ std::vector<TimeNs> ReadTimesFile(const std::string& path, std::vector<int>* lin
     const TimeNs t = ParseSecondsToNs(line.tokens[0], path, line.number, "time");
     if (!times.empty() && t <= times.back()) {
       throw InputError(path, line.number,
-                       t == times.back() ? "duplicate timestamp"
-                                         : "timestamps are not increasing (earlier than the previous line)");
+                       t == times.back()
+                           ? "duplicate timestamp"
+                           : "timestamps are not increasing (earlier than the previous line)");
     }
     times.push_back(t);
     if (line_numbers) line_numbers->push_back(line.number);
@@ -139,7 +152,8 @@ Trajectory ReadTrajectory(const std::string& path, const TrajectoryReadOptions& 
       case TrajectoryFormat::kKittiStamped: {
         const std::size_t offset = format == TrajectoryFormat::kKittiStamped ? 1 : 0;
         RequireFieldCount(path, line, 12 + offset);
-        if (offset == 1) t_ns = ParseSecondsToNs(line.tokens[0], path, line.number, "field 1 (time)");
+        if (offset == 1)
+          t_ns = ParseSecondsToNs(line.tokens[0], path, line.number, "field 1 (time)");
         double m[12];
         for (std::size_t k = 0; k < 12; ++k) m[k] = ParseDouble(path, line, k + offset);
         T_w_c = PoseFrom3x4(m, path, line.number, options.rotation_tolerance);
@@ -177,9 +191,9 @@ Trajectory ReadTrajectory(const std::string& path, const TrajectoryReadOptions& 
     if (!options.times_path.empty()) {
       const std::vector<TimeNs> times = ReadTimesFile(options.times_path);
       if (times.size() != trajectory.size()) {
-        throw InputError(options.times_path,
-                         "has " + std::to_string(times.size()) + " times but " + path + " has " +
-                             std::to_string(trajectory.size()) + " poses");
+        throw InputError(options.times_path, "has " + std::to_string(times.size()) + " times but " +
+                                                 path + " has " +
+                                                 std::to_string(trajectory.size()) + " poses");
       }
       for (std::size_t i = 0; i < times.size(); ++i) trajectory[i].t_ns = times[i];
       has_timestamps = true;

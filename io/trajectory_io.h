@@ -44,8 +44,8 @@ struct TrajectoryReadOptions {
 /// What ReadTrajectory found besides the poses.
 struct TrajectoryFileInfo {
   TrajectoryFormat format = TrajectoryFormat::kAuto;  ///< the format read (detected if kAuto)
-  bool has_timestamps = false;  ///< false: plain KITTI without a times file (t = i * period)
-  std::vector<int> lines;       ///< 1-based file line of each pose
+  bool has_timestamps = false;         ///< false: plain KITTI without a times file (t = i * period)
+  std::vector<int> lines;              ///< 1-based file line of each pose
   std::size_t duplicates_dropped = 0;  ///< with drop_duplicate_timestamps
 };
 

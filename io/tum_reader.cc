@@ -53,7 +53,8 @@ std::string Resolve(const std::string& folder, const std::string& relative) {
 void RequireListedFile(const std::string& path, const std::string& list, int line) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
-    throw InputError(path, "image file is missing (listed in " + list + ":" + std::to_string(line) + ")");
+    throw InputError(path,
+                     "image file is missing (listed in " + list + ":" + std::to_string(line) + ")");
   }
 }
 
@@ -65,10 +66,10 @@ std::string FormatSeconds(double s) {
 
 Camera ReadCameraTxt(const std::string& path) {
   const std::vector<TextLine> lines = ReadTextLines(path);
-  if (lines.empty()) throw InputError(path, "no intrinsics line (expected 'fx fy cx cy width height')");
+  if (lines.empty())
+    throw InputError(path, "no intrinsics line (expected 'fx fy cx cy width height')");
   if (lines.size() > 1) {
-    throw InputError(path, lines[1].number,
-                     "expected a single line 'fx fy cx cy width height'");
+    throw InputError(path, lines[1].number, "expected a single line 'fx fy cx cy width height'");
   }
   const TextLine& line = lines[0];
   RequireFieldCount(path, line, 6);
@@ -123,8 +124,9 @@ std::vector<TumListEntry> ReadTumList(const std::string& path) {
   return entries;
 }
 
-std::vector<std::pair<std::size_t, std::size_t>> AssociateByTime(
-    const std::vector<TumListEntry>& a, const std::vector<TumListEntry>& b, TimeNs tolerance_ns) {
+std::vector<std::pair<std::size_t, std::size_t>> AssociateByTime(const std::vector<TumListEntry>& a,
+                                                                 const std::vector<TumListEntry>& b,
+                                                                 TimeNs tolerance_ns) {
   struct Candidate {
     TimeNs dt;
     std::size_t ia, ib;
@@ -151,8 +153,7 @@ std::vector<std::pair<std::size_t, std::size_t>> AssociateByTime(
   return pairs;
 }
 
-TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
-    : options_(options) {
+TumReader::TumReader(const std::string& folder, const DatasetOptions& options) : options_(options) {
   std::error_code ec;
   if (!fs::is_directory(folder, ec)) throw InputError(folder, "dataset folder is missing");
   info_.type = DatasetType::kTum;
@@ -172,17 +173,18 @@ TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
       Item item;
       // The rgb time is validated but not used: the frame is stamped with its depth time.
       ParseSecondsToNs(line.tokens[0], associations_path, line.number, "field 1 (rgb time)");
-      item.t_ns = ParseSecondsToNs(line.tokens[2], associations_path, line.number,
-                                   "field 3 (depth time)");
+      item.t_ns =
+          ParseSecondsToNs(line.tokens[2], associations_path, line.number, "field 3 (depth time)");
       item.rgb_path = Resolve(folder, line.tokens[1]);
       item.depth_path = Resolve(folder, line.tokens[3]);
       RequireListedFile(item.rgb_path, associations_path, line.number);
       RequireListedFile(item.depth_path, associations_path, line.number);
       if (!items_.empty() && item.t_ns <= items_.back().t_ns) {
-        throw InputError(associations_path, line.number,
-                         item.t_ns == items_.back().t_ns
-                             ? "duplicate depth timestamp"
-                             : "depth timestamps are not increasing (earlier than the previous line)");
+        throw InputError(
+            associations_path, line.number,
+            item.t_ns == items_.back().t_ns
+                ? "duplicate depth timestamp"
+                : "depth timestamps are not increasing (earlier than the previous line)");
       }
       items_.push_back(std::move(item));
     }
@@ -222,8 +224,9 @@ TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
     TrajectoryFileInfo file_info;
     const Trajectory gt = ReadTrajectory(gt_path, read_options, &file_info);
     if (!file_info.has_timestamps) {
-      throw InputError(gt_path, "ground truth needs timestamps to be associated with the frames "
-                                "(TUM, EuRoC or timestamped KITTI format)");
+      throw InputError(gt_path,
+                       "ground truth needs timestamps to be associated with the frames "
+                       "(TUM, EuRoC or timestamped KITTI format)");
     }
     std::vector<Item> kept;
     Trajectory poses;
@@ -235,8 +238,8 @@ TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
     }
     info_.frames_dropped_no_pose = items_.size() - kept.size();
     if (kept.empty()) {
-      throw InputError(gt_path, "no frame has a ground-truth pose within " +
-                                    FormatSeconds(tolerance_s) + " s");
+      throw InputError(
+          gt_path, "no frame has a ground-truth pose within " + FormatSeconds(tolerance_s) + " s");
     }
     if (info_.frames_dropped_no_pose > 0) {
       info_.notes.push_back(std::to_string(info_.frames_dropped_no_pose) +
@@ -261,9 +264,9 @@ TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
   } else if (!options.camera_preset.empty()) {
     const std::optional<Camera> preset = TumCameraPreset(options.camera_preset);
     if (!preset) {
-      throw InputError(ErrorContext{"", 0, "camera_preset"},
-                       "unknown preset '" + options.camera_preset + "'; expected one of " +
-                           PresetNames());
+      throw InputError(
+          ErrorContext{"", 0, "camera_preset"},
+          "unknown preset '" + options.camera_preset + "'; expected one of " + PresetNames());
     }
     info_.camera = *preset;
     info_.intrinsics_source = "preset " + options.camera_preset;
@@ -271,7 +274,8 @@ TumReader::TumReader(const std::string& folder, const DatasetOptions& options)
     throw InputError(folder,
                      "no intrinsics: put camera.txt ('fx fy cx cy width height') in the folder, "
                      "give the camera in the config (--camera 'fx fy cx cy width height'), or "
-                     "choose a preset (--camera-preset " + PresetNames() + ")");
+                     "choose a preset (--camera-preset " +
+                         PresetNames() + ")");
   }
 
   first_frame_ = Decode(0);

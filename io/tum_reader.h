@@ -27,8 +27,9 @@ std::vector<TumListEntry> ReadTumList(const std::string& path);
 /// Pairs `a` and `b` (both sorted by time) as TUM's associate.py does: candidate pairs with
 /// |t_a - t_b| <= tolerance_ns, taken greedily by increasing |dt|, each entry used at most once.
 /// Returns (index in a, index in b) sorted by index in b.
-std::vector<std::pair<std::size_t, std::size_t>> AssociateByTime(
-    const std::vector<TumListEntry>& a, const std::vector<TumListEntry>& b, TimeNs tolerance_ns);
+std::vector<std::pair<std::size_t, std::size_t>> AssociateByTime(const std::vector<TumListEntry>& a,
+                                                                 const std::vector<TumListEntry>& b,
+                                                                 TimeNs tolerance_ns);
 
 class TumReader final : public DatasetReader {
  public:

@@ -44,10 +44,10 @@ class Bvh {
  private:
   struct Node {
     Aabb bounds;
-    std::int32_t left = -1;   ///< child index, or -1 for a leaf
+    std::int32_t left = -1;  ///< child index, or -1 for a leaf
     std::int32_t right = -1;
-    std::int32_t first = 0;   ///< leaf: first index into order_
-    std::int32_t count = 0;   ///< leaf: number of primitives
+    std::int32_t first = 0;  ///< leaf: first index into order_
+    std::int32_t count = 0;  ///< leaf: number of primitives
   };
   std::int32_t Build(const std::vector<Primitive>& primitives, int begin, int end);
 

@@ -42,7 +42,8 @@ OutputFormat ParseOutputFormat(const std::string& name) {
   if (name == "tum") return OutputFormat::kTum;
   if (name == "kitti") return OutputFormat::kKitti;
   if (name == "both") return OutputFormat::kBoth;
-  throw InputError(ErrorContext{"", 0, "format"}, "unknown format '" + name + "' (tum | kitti | both)");
+  throw InputError(ErrorContext{"", 0, "format"},
+                   "unknown format '" + name + "' (tum | kitti | both)");
 }
 
 void SynthOptions::Check() const {
@@ -63,10 +64,14 @@ namespace {
 const char* SceneName(SceneKind s) { return s == SceneKind::kRoom ? "room" : "street"; }
 const char* NoiseName(DepthNoise n) {
   switch (n) {
-    case DepthNoise::kNone: return "none";
-    case DepthNoise::kGaussian: return "gaussian";
-    case DepthNoise::kKinect: return "kinect";
-    case DepthNoise::kStereo: return "stereo";
+    case DepthNoise::kNone:
+      return "none";
+    case DepthNoise::kGaussian:
+      return "gaussian";
+    case DepthNoise::kKinect:
+      return "kinect";
+    case DepthNoise::kStereo:
+      return "stereo";
   }
   return "?";
 }
@@ -88,7 +93,8 @@ std::mt19937_64 Stream(std::uint64_t seed, std::uint64_t purpose, std::uint64_t 
 
 Pose SmallMotion(const Eigen::Vector3d& t, const Eigen::Vector3d& rotvec) {
   Pose T = Pose::Identity();
-  if (rotvec.norm() > 0) T.linear() = Eigen::AngleAxisd(rotvec.norm(), rotvec.normalized()).toRotationMatrix();
+  if (rotvec.norm() > 0)
+    T.linear() = Eigen::AngleAxisd(rotvec.norm(), rotvec.normalized()).toRotationMatrix();
   T.translation() = t;
   return T;
 }
@@ -104,7 +110,8 @@ Trajectory PerturbPoses(const Trajectory& truth, double noise_sigma, double drif
   Trajectory out;
   Pose drift = Pose::Identity();
   for (std::size_t i = 0; i < truth.size(); ++i) {
-    if (i > 0 && drift_sigma > 0.0) drift = drift * SmallMotion(gauss3(drift_sigma), gauss3(drift_sigma));
+    if (i > 0 && drift_sigma > 0.0)
+      drift = drift * SmallMotion(gauss3(drift_sigma), gauss3(drift_sigma));
     const Pose noise = SmallMotion(gauss3(noise_sigma), gauss3(noise_sigma));
     out.Add(truth[i].t_ns, truth[i].T_w_c * drift * noise);
   }
@@ -173,8 +180,8 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
     }
     TrajectoryFileInfo info;
     const Trajectory file = ReadTrajectory(o.trajectory, {}, &info);
-    const bool kitti = info.format == TrajectoryFormat::kKitti ||
-                       info.format == TrajectoryFormat::kKittiStamped;
+    const bool kitti =
+        info.format == TrajectoryFormat::kKitti || info.format == TrajectoryFormat::kKittiStamped;
     const Trajectory world = kitti && !room ? KittiToStreetWorld(file) : file;
     const std::size_t n = std::min<std::size_t>(world.size(), static_cast<std::size_t>(o.frames));
     for (std::size_t i = 0; i < n; ++i) {
@@ -183,7 +190,8 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
     }
   }
   const int frames = static_cast<int>(truth.size());
-  const Trajectory supplied = PerturbPoses(truth, o.pose_noise_sigma_m, o.pose_drift_sigma_m, o.seed);
+  const Trajectory supplied =
+      PerturbPoses(truth, o.pose_noise_sigma_m, o.pose_drift_sigma_m, o.seed);
   const bool perturbed = o.pose_noise_sigma_m > 0.0 || o.pose_drift_sigma_m > 0.0;
 
   const Scene scene = room ? BuildRoom(static_cast<std::uint32_t>(o.seed))
@@ -216,7 +224,8 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
     const auto start = std::chrono::steady_clock::now();
     RenderedView left = Render(scene, o.camera, T_w_c, render_options);
     render_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(
-                     std::chrono::steady_clock::now() - start).count();
+                     std::chrono::steady_clock::now() - start)
+                     .count();
     ++views;
     const std::string name = FrameName(i);
     if (tum) {
@@ -234,7 +243,8 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
       const auto start_right = std::chrono::steady_clock::now();
       RenderedView right = Render(scene, o.camera, T_w_c * T_left_right, render_options);
       render_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(
-                       std::chrono::steady_clock::now() - start_right).count();
+                       std::chrono::steady_clock::now() - start_right)
+                       .count();
       ++views;
       std::mt19937_64 rng = Stream(o.seed, 2, static_cast<std::uint64_t>(i));
       cv::Mat gray_left = ToGray(left.color);
@@ -260,12 +270,13 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
       }
     });
     WriteTrajectory(tum_dir + "/groundtruth.txt", truth, TrajectoryFormat::kTum);
-    if (perturbed) WriteTrajectory(tum_dir + "/supplied_poses.txt", supplied, TrajectoryFormat::kTum);
+    if (perturbed)
+      WriteTrajectory(tum_dir + "/supplied_poses.txt", supplied, TrajectoryFormat::kTum);
     WriteFileAtomically(tum_dir + "/camera.txt", [&](std::ostream& out) {
       char buf[256];
       const Camera& c = o.camera;
-      std::snprintf(buf, sizeof(buf), "%.9g %.9g %.9g %.9g %d %d\n", c.fx, c.fy, c.cx, c.cy, c.width,
-                    c.height);
+      std::snprintf(buf, sizeof(buf), "%.9g %.9g %.9g %.9g %d %d\n", c.fx, c.fy, c.cx, c.cy,
+                    c.width, c.height);
       out << buf;
     });
   }
@@ -302,10 +313,13 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
   j["frames_requested"] = o.frames;
   j["trajectory"] = trajectory_source;
   j["trajectory_length_m"] = summary.trajectory_length_m;
-  j["format"] = o.format == OutputFormat::kTum ? "tum" : o.format == OutputFormat::kKitti ? "kitti" : "both";
+  j["format"] = o.format == OutputFormat::kTum     ? "tum"
+                : o.format == OutputFormat::kKitti ? "kitti"
+                                                   : "both";
   j["seed"] = o.seed;
   j["rate_hz"] = o.rate_hz;
-  j["camera"] = {{"fx", c.fx}, {"fy", c.fy}, {"cx", c.cx}, {"cy", c.cy}, {"width", c.width}, {"height", c.height}};
+  j["camera"] = {{"fx", c.fx}, {"fy", c.fy},       {"cx", c.cx},
+                 {"cy", c.cy}, {"width", c.width}, {"height", c.height}};
   j["baseline_m"] = o.baseline_m;
   j["noise"] = {{"model", NoiseName(o.depth_noise.model)},
                 {"gaussian_sigma_m", o.depth_noise.gaussian_sigma_m},
@@ -314,11 +328,13 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
                 {"stereo_baseline_m", o.depth_noise.stereo_baseline_m},
                 {"stereo_sigma_px", o.depth_noise.stereo_sigma_px},
                 {"image_noise_sigma", o.image_noise_sigma}};
-  j["outliers"] = {{"rate", o.outliers.rate},
-                   {"flying_pixel_probability", o.outliers.flying_pixel_probability},
-                   {"discontinuity_m", o.outliers.discontinuity_m},
-                   {"max_depth_m", o.outliers.max_depth_m},
-                   {"labels", {{"0", "inlier"}, {"1", "flying pixel"}, {"2", "sparse outlier"}, {"3", "cluster"}}}};
+  j["outliers"] = {
+      {"rate", o.outliers.rate},
+      {"flying_pixel_probability", o.outliers.flying_pixel_probability},
+      {"discontinuity_m", o.outliers.discontinuity_m},
+      {"max_depth_m", o.outliers.max_depth_m},
+      {"labels",
+       {{"0", "inlier"}, {"1", "flying pixel"}, {"2", "sparse outlier"}, {"3", "cluster"}}}};
   j["pose_noise_sigma_m"] = o.pose_noise_sigma_m;
   j["pose_drift_sigma_m"] = o.pose_drift_sigma_m;
   j["supplied_poses"] = perturbed ? "supplied_poses.txt" : "ground truth";

@@ -48,7 +48,10 @@ struct Primitive {
   double radius = 0.0;
   std::uint32_t material = 0;  ///< index of this solid's material in the scene
   bool inside_out = false;     ///< a box seen from inside (a room's enclosure): normals point in
-  Aabb bounds;                 ///< world-space bounds
+  /// Boxes: faces that go into the GT mesh, bit 2*axis + (1 for the + face), e.g. 1 << 5 = top
+  /// only (street ground tiles, whose other faces are buried).
+  std::uint8_t mesh_faces = 0x3F;
+  Aabb bounds;  ///< world-space bounds
 
   static Primitive Box(const Eigen::Isometry3d& T_w_p, const Eigen::Vector3d& half_extents,
                        std::uint32_t material);

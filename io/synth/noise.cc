@@ -40,7 +40,8 @@ void ApplyDepthNoise(const DepthNoiseOptions& options, const Camera& camera,
       for (int v = 0; v < z.rows; ++v) {
         float* row = z.ptr<float>(v);
         for (int u = 0; u < z.cols; ++u) {
-          if (!std::isnan(row[u])) row[u] += static_cast<float>(options.gaussian_sigma_m * n01(*rng));
+          if (!std::isnan(row[u]))
+            row[u] += static_cast<float>(options.gaussian_sigma_m * n01(*rng));
         }
       }
       return;
@@ -101,7 +102,9 @@ cv::Mat InjectOutliers(const OutlierOptions& options, std::mt19937_64* rng, cv::
   const cv::Mat clean = z.clone();
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   std::uniform_int_distribution<int> pick_u(0, z.cols - 1), pick_v(0, z.rows - 1);
-  auto random_depth = [&] { return static_cast<float>(0.3 + uni(*rng) * (options.max_depth_m - 0.3)); };
+  auto random_depth = [&] {
+    return static_cast<float>(0.3 + uni(*rng) * (options.max_depth_m - 0.3));
+  };
 
   // Flying pixels: between the two sides of a discontinuity, on the nearer (foreground) pixel.
   for (int v = 1; v + 1 < z.rows; ++v) {

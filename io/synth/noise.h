@@ -13,24 +13,29 @@ enum class DepthNoise { kNone, kGaussian, kKinect, kStereo };
 
 struct DepthNoiseOptions {
   DepthNoise model = DepthNoise::kNone;
-  double gaussian_sigma_m = 0.005;     ///< kGaussian: sigma of additive depth noise, metres
+  double gaussian_sigma_m = 0.005;  ///< kGaussian: sigma of additive depth noise, metres
   /// kKinect: add 0.5 inside the outer rounding of the disparity quantisation, as the published
   /// ICL-NUIM code does (biases depth by half a disparity step; off by default).
   bool kinect_legacy_half_offset = false;
   double kinect_grazing_cutoff_deg = 8.0;  ///< kKinect: drop pixels within this of grazing
-  double stereo_baseline_m = 0.12;     ///< kStereo: baseline of the simulated rig, metres
-  double stereo_sigma_px = 0.3;        ///< kStereo: disparity noise sigma, pixels
+  double stereo_baseline_m = 0.12;         ///< kStereo: baseline of the simulated rig, metres
+  double stereo_sigma_px = 0.3;            ///< kStereo: disparity noise sigma, pixels
 };
 
 /// Labels of the per-pixel outlier image (CV_8UC1).
-enum OutlierLabel : std::uint8_t { kInlier = 0, kFlyingPixel = 1, kSparseOutlier = 2, kCluster = 3 };
+enum OutlierLabel : std::uint8_t {
+  kInlier = 0,
+  kFlyingPixel = 1,
+  kSparseOutlier = 2,
+  kCluster = 3
+};
 
 struct OutlierOptions {
   double rate = 0.0;  ///< share of pixels turned into sparse outliers plus cluster outliers
   /// Share of depth-discontinuity pixels turned into flying pixels (when rate > 0).
   double flying_pixel_probability = 0.5;
-  double discontinuity_m = 0.1;        ///< a jump larger than this between neighbours is an edge
-  double max_depth_m = 8.0;            ///< sparse and cluster outliers get depths in [0.3, this]
+  double discontinuity_m = 0.1;  ///< a jump larger than this between neighbours is an edge
+  double max_depth_m = 8.0;      ///< sparse and cluster outliers get depths in [0.3, this]
 };
 
 /// Applies `options.model` to `depth` (CV_32FC1, NaN invalid) in place. `cos_incidence` is the

@@ -51,7 +51,8 @@ RenderedView Render(const Scene& scene, const Camera& camera, const Pose& T_w_c,
         const Eigen::Vector3d albedo = Shade(scene.material_of(hit.primitive), p_w, footprint);
         const double lambert = std::max(0.0, hit.normal_w.dot(options.light_dir_w));
         // Surfaces facing away from the light still get a view-dependent term so they are lit.
-        const double shade = options.ambient + (1.0 - options.ambient) * (0.5 * lambert + 0.5 * cos_inc);
+        const double shade =
+            options.ambient + (1.0 - options.ambient) * (0.5 * lambert + 0.5 * cos_inc);
         const Eigen::Vector3d rgb = (albedo * shade * 255.0).cwiseMin(255.0);
         color_row[u] = cv::Vec3b(static_cast<uchar>(rgb.z()), static_cast<uchar>(rgb.y()),
                                  static_cast<uchar>(rgb.x()));

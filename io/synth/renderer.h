@@ -10,10 +10,10 @@
 namespace dg::synth {
 
 struct RenderOptions {
-  bool render_color = true;          ///< shade colour (otherwise only depth and geometry)
-  double max_depth_m = 200.0;        ///< rays stop here; beyond is a miss (NaN depth)
+  bool render_color = true;    ///< shade colour (otherwise only depth and geometry)
+  double max_depth_m = 200.0;  ///< rays stop here; beyond is a miss (NaN depth)
   Eigen::Vector3d light_dir_w = Eigen::Vector3d(0.3, 0.5, 1.0).normalized();  ///< towards light
-  double ambient = 0.45;             ///< ambient share of the shading, 0..1
+  double ambient = 0.45;  ///< ambient share of the shading, 0..1
 };
 
 /// What one camera sees. All images have the camera's width x height.

@@ -27,7 +27,8 @@ bool Scene::InsideAnySolid(const Eigen::Vector3d& p_w, int ignore) const {
   }
   if (inside) return true;
   bvh_.ForEachContaining(p_w, [&](int i) {
-    if (!inside && i != ignore && !primitives_[i].inside_out) inside = Contains(primitives_[i], p_w);
+    if (!inside && i != ignore && !primitives_[i].inside_out)
+      inside = Contains(primitives_[i], p_w);
   });
   return inside;
 }
@@ -52,7 +53,8 @@ void AddGrid(const Eigen::Vector3d& origin, const Eigen::Vector3d& u, const Eige
   const int base = static_cast<int>(mesh->vertices.size());
   for (int j = 0; j <= nv; ++j) {
     for (int i = 0; i <= nu; ++i) {
-      mesh->AddVertex(origin + u * (static_cast<double>(i) / nu) + v * (static_cast<double>(j) / nv));
+      mesh->AddVertex(origin + u * (static_cast<double>(i) / nu) +
+                      v * (static_cast<double>(j) / nv));
     }
   }
   for (int j = 0; j < nv; ++j) {
@@ -81,6 +83,7 @@ LocalMesh Tessellate(const Primitive& p, double max_edge, double max_sagitta) {
         const int a1 = (axis + 1) % 3;
         const int a2 = (axis + 2) % 3;
         for (double sign : {-1.0, 1.0}) {
+          if (!(p.mesh_faces & (1u << (2 * axis + (sign > 0 ? 1 : 0))))) continue;
           Eigen::Vector3d origin = -h;
           origin[axis] = sign * h[axis];
           Eigen::Vector3d u = Eigen::Vector3d::Zero();
@@ -174,7 +177,7 @@ Mesh Scene::GroundTruthMesh(double max_edge_m, double max_sagitta_m) const {
       n.normalize();
       if (p.inside_out) n = -n;
       const Eigen::Vector3d probe = (a + b + c) / 3.0 + kProbe * n;
-      if (probe.z() < ground_z_m_ || InsideAnySolid(probe, static_cast<int>(pi))) continue;
+      if (InsideAnySolid(probe, static_cast<int>(pi))) continue;
       Eigen::Vector3i out;
       for (int k = 0; k < 3; ++k) {
         int& r = remap[f[k]];
@@ -241,8 +244,9 @@ Scene BuildRoom(std::uint32_t seed) {
             mat.Make(0.03));
   for (double sx : {-1.0, 1.0}) {
     for (double sy : {-1.0, 1.0}) {
-      scene.Add(Primitive::Cylinder(Placed(0.8 + sx * 0.52, -0.6 + sy * 0.32, 0.36), 0.025, 0.36, 0),
-                mat.Make(0.02));
+      scene.Add(
+          Primitive::Cylinder(Placed(0.8 + sx * 0.52, -0.6 + sy * 0.32, 0.36), 0.025, 0.36, 0),
+          mat.Make(0.02));
     }
   }
   scene.Add(Primitive::Box(Placed(0.55, -0.45, 0.84, 0.3), Eigen::Vector3d(0.1, 0.15, 0.08), 0),
@@ -274,35 +278,45 @@ namespace {
 // Points of the path on a hash grid, to test quickly whether a solid would block the road.
 class PathIndex {
  public:
-  PathIndex(const std::vector<Eigen::Vector2d>& path, double cell) : cell_(cell) {
+  /// One densified sample of the road surface.
+  struct Sample {
+    Eigen::Vector3d p;
+  };
+
+  PathIndex(const std::vector<Eigen::Vector3d>& path, double cell) : cell_(cell) {
     // Densify to <= 1 m spacing so gaps between samples cannot hide a crossing.
     for (std::size_t i = 0; i + 1 < path.size(); ++i) {
-      const double len = (path[i + 1] - path[i]).norm();
+      const double len = (path[i + 1] - path[i]).head<2>().norm();
       const int n = std::max(1, static_cast<int>(std::ceil(len)));
-      for (int k = 0; k < n; ++k) Insert(path[i] + (path[i + 1] - path[i]) * (double(k) / n));
+      for (int k = 0; k < n; ++k) Insert({path[i] + (path[i + 1] - path[i]) * (double(k) / n)});
     }
-    if (!path.empty()) Insert(path.back());
+    if (!path.empty()) Insert({path.back()});
   }
-  /// Minimum distance from the path to an oriented rectangle (centre, yaw, half sizes).
-  double DistanceToRectangle(const Eigen::Vector2d& c, double yaw, const Eigen::Vector2d& half,
-                             double search) const {
-    double best = std::numeric_limits<double>::infinity();
-    const double reach = half.norm() + search;
+
+  /// Calls `visit(sample)` for the samples within `reach` (per axis) of `c`.
+  template <typename Visit>
+  void ForEachNear(const Eigen::Vector2d& c, double reach, Visit&& visit) const {
     const int x0 = Key(c.x() - reach), x1 = Key(c.x() + reach);
     const int y0 = Key(c.y() - reach), y1 = Key(c.y() + reach);
-    const double cs = std::cos(yaw), sn = std::sin(yaw);
     for (int x = x0; x <= x1; ++x) {
       for (int y = y0; y <= y1; ++y) {
         auto it = cells_.find(Pack(x, y));
         if (it == cells_.end()) continue;
-        for (const Eigen::Vector2d& p : it->second) {
-          const Eigen::Vector2d d = p - c;
-          const Eigen::Vector2d local(cs * d.x() + sn * d.y(), -sn * d.x() + cs * d.y());
-          const Eigen::Vector2d out = (local.cwiseAbs() - half).cwiseMax(0.0);
-          best = std::min(best, out.norm());
-        }
+        for (const Sample& s : it->second) visit(s);
       }
     }
+  }
+
+  /// Minimum horizontal distance from the path to an oriented rectangle (centre, yaw, half sizes).
+  double DistanceToRectangle(const Eigen::Vector2d& c, double yaw, const Eigen::Vector2d& half,
+                             double search) const {
+    double best = std::numeric_limits<double>::infinity();
+    const double cs = std::cos(yaw), sn = std::sin(yaw);
+    ForEachNear(c, half.norm() + search, [&](const Sample& s) {
+      const Eigen::Vector2d d = s.p.head<2>() - c;
+      const Eigen::Vector2d local(cs * d.x() + sn * d.y(), -sn * d.x() + cs * d.y());
+      best = std::min(best, (local.cwiseAbs() - half).cwiseMax(0.0).norm());
+    });
     return best;
   }
 
@@ -311,86 +325,131 @@ class PathIndex {
   static std::int64_t Pack(int x, int y) {
     return (static_cast<std::int64_t>(x) << 32) ^ static_cast<std::uint32_t>(y);
   }
-  void Insert(const Eigen::Vector2d& p) { cells_[Pack(Key(p.x()), Key(p.y()))].push_back(p); }
+  void Insert(const Sample& s) { cells_[Pack(Key(s.p.x()), Key(s.p.y()))].push_back(s); }
   double cell_;
-  std::unordered_map<std::int64_t, std::vector<Eigen::Vector2d>> cells_;
+  std::unordered_map<std::int64_t, std::vector<Sample>> cells_;
 };
 
 }  // namespace
 
-Scene BuildStreet(const std::vector<Eigen::Vector2d>& path_xy, std::uint32_t seed,
+Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed,
                   double road_half_width_m) {
   Scene scene;
   MaterialMaker mat(seed);
   std::mt19937& rng = mat.rng();
   std::uniform_real_distribution<double> uni(0.0, 1.0);
   const double w = road_half_width_m;
-  PathIndex index(path_xy, 10.0);
+  std::vector<Eigen::Vector2d> path_xy;
+  path_xy.reserve(ground_path.size());
+  for (const auto& p : ground_path) path_xy.push_back(p.head<2>());
+  PathIndex index(ground_path, 10.0);
 
-  // Ground: one slab under the whole area, top face at z = 0.
-  Eigen::Vector2d lo = Eigen::Vector2d::Constant(1e18), hi = Eigen::Vector2d::Constant(-1e18);
-  for (const auto& p : path_xy) {
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  const double margin = 60.0;
-  lo -= Eigen::Vector2d::Constant(margin);
-  hi += Eigen::Vector2d::Constant(margin);
-  const Eigen::Vector2d mid = 0.5 * (lo + hi), half = 0.5 * (hi - lo);
-  scene.Add(Primitive::Box(Placed(mid.x(), mid.y(), -0.1), Eigen::Vector3d(half.x(), half.y(), 0.1),
-                           0),
-            mat.Make(0.08, 0.6));
-  scene.SetGroundHeight(0.0);
-
-  // Arc-length parameterisation of the path.
-  std::vector<double> s(path_xy.size(), 0.0);
-  for (std::size_t i = 1; i < path_xy.size(); ++i) s[i] = s[i - 1] + (path_xy[i] - path_xy[i - 1]).norm();
-  auto at = [&](double arc, Eigen::Vector2d* pos, Eigen::Vector2d* tangent) {
+  // Arc-length parameterisation of the path (horizontal distance).
+  std::vector<double> s(ground_path.size(), 0.0);
+  for (std::size_t i = 1; i < path_xy.size(); ++i)
+    s[i] = s[i - 1] + (path_xy[i] - path_xy[i - 1]).norm();
+  const double total = s.empty() ? 0.0 : s.back();
+  auto at = [&](double arc, Eigen::Vector3d* pos, Eigen::Vector2d* tangent) {
+    if (ground_path.size() == 1) {
+      *pos = ground_path[0];
+      *tangent = Eigen::Vector2d::UnitX();
+      return;
+    }
     auto it = std::upper_bound(s.begin(), s.end(), arc);
-    std::size_t i = std::min<std::size_t>(std::max<std::ptrdiff_t>(it - s.begin(), 1), s.size() - 1);
+    std::size_t i =
+        std::min<std::size_t>(std::max<std::ptrdiff_t>(it - s.begin(), 1), s.size() - 1);
     const double seg = std::max(1e-9, s[i] - s[i - 1]);
     const double f = std::clamp((arc - s[i - 1]) / seg, 0.0, 1.0);
-    *pos = path_xy[i - 1] + f * (path_xy[i] - path_xy[i - 1]);
-    *tangent = (path_xy[i] - path_xy[i - 1]).normalized();
+    *pos = ground_path[i - 1] + f * (ground_path[i] - ground_path[i - 1]);
+    const Eigen::Vector2d d = path_xy[i] - path_xy[i - 1];
+    *tangent = d.norm() > 1e-9 ? Eigen::Vector2d(d.normalized()) : Eigen::Vector2d::UnitX();
   };
-  const double total = s.empty() ? 0.0 : s.back();
+
+  // Ground: tiles along the path, each tilted to pass through the road surface at its two ends,
+  // wide enough to carry the buildings, lengthened at the joints so that turns leave no wedge.
+  const Material ground = mat.Make(0.08, 0.6);
+  const double tile_half_width = w + 16.0;
+  const double tile_step = 5.0;
+  std::vector<Eigen::Vector3d> keys;
+  for (double arc = 0.0; arc < total + tile_step; arc += tile_step) {
+    Eigen::Vector3d p;
+    Eigen::Vector2d t;
+    at(std::min(arc, total), &p, &t);
+    if (keys.empty() || (p.head<2>() - keys.back().head<2>()).norm() > 0.5) keys.push_back(p);
+  }
+  if (keys.size() == 1) keys.push_back(keys[0] + Eigen::Vector3d(1, 0, 0));
+  auto heading = [&](std::size_t i) {
+    const Eigen::Vector2d d = (keys[i + 1] - keys[i]).head<2>();
+    return std::atan2(d.y(), d.x());
+  };
+  for (std::size_t i = 0; i + 1 < keys.size(); ++i) {
+    const Eigen::Vector3d a = keys[i], b = keys[i + 1];
+    const double length = (b - a).head<2>().norm();
+    const double yaw = heading(i);
+    double turn = 0.0;
+    for (std::size_t j : {i - 1, i + 1}) {
+      if (j + 1 < keys.size() && j < keys.size()) {
+        turn = std::max(turn, std::abs(std::remainder(heading(j) - yaw, 2.0 * M_PI)));
+      }
+    }
+    const double extension = 0.5 + tile_half_width * std::tan(std::min(turn, 1.2) / 2.0);
+    const double pitch = std::atan2(b.z() - a.z(), length);
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.linear() = (Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+                  Eigen::AngleAxisd(-pitch, Eigen::Vector3d::UnitY()))
+                     .toRotationMatrix();
+    const double thickness = 1.0;
+    const double half_length = 0.5 * length / std::cos(pitch) + extension;
+    T.translation() = 0.5 * (a + b);
+    T.translation() -= 0.5 * thickness * T.linear().col(2);
+    Primitive tile =
+        Primitive::Box(T, Eigen::Vector3d(half_length, tile_half_width, 0.5 * thickness), 0);
+    tile.mesh_faces = 1u << 5;  // only the top is ever seen
+    scene.Add(tile, ground);
+  }
 
   for (double side : {-1.0, 1.0}) {
-    // Facades.
+    // Facades, founded 2 m below the road so that slopes leave no gap under them.
     for (double arc = 0.0; arc < total;) {
       const double length = 8.0 + 12.0 * uni(rng);
       const double depth = 6.0 + 6.0 * uni(rng);
       const double height = 6.0 + 14.0 * uni(rng);
       const double setback = 0.5 + 2.0 * uni(rng);
-      Eigen::Vector2d p, t;
+      Eigen::Vector3d p;
+      Eigen::Vector2d t;
       at(arc + 0.5 * length, &p, &t);
       const Eigen::Vector2d n(-t.y(), t.x());
-      const Eigen::Vector2d c = p + side * (w + setback + 0.5 * depth) * n;
+      const Eigen::Vector2d c = p.head<2>() + side * (w + setback + 0.5 * depth) * n;
       const double yaw = std::atan2(t.y(), t.x());
       const Eigen::Vector2d half2(0.5 * length, 0.5 * depth);
       if (index.DistanceToRectangle(c, yaw, half2, w) > w - 0.5) {
-        scene.Add(Primitive::Box(Placed(c.x(), c.y(), 0.5 * height, yaw),
-                                 Eigen::Vector3d(0.5 * length, 0.5 * depth, 0.5 * height), 0),
-                  mat.Make(0.15));
+        Primitive building =
+            Primitive::Box(Placed(c.x(), c.y(), p.z() + 0.5 * height - 1.0, yaw),
+                           Eigen::Vector3d(0.5 * length, 0.5 * depth, 0.5 * height + 1.0), 0);
+        building.mesh_faces = 0x3F & ~(1u << 4);  // the buried base is never seen
+        scene.Add(building, mat.Make(0.15));
       }
       arc += length + 4.0 * uni(rng);
     }
     // Poles and parked boxes between road and facades.
     for (double arc = 5.0 * uni(rng); arc < total; arc += 6.0 + 10.0 * uni(rng)) {
-      Eigen::Vector2d p, t;
+      Eigen::Vector3d p;
+      Eigen::Vector2d t;
       at(arc, &p, &t);
       const Eigen::Vector2d n(-t.y(), t.x());
       const double yaw = std::atan2(t.y(), t.x());
       if (uni(rng) < 0.4) {
-        const Eigen::Vector2d c = p + side * (w - 0.6) * n;
+        const Eigen::Vector2d c = p.head<2>() + side * (w - 0.6) * n;
         if (index.DistanceToRectangle(c, 0.0, Eigen::Vector2d(0.1, 0.1), w) > w - 1.5) {
-          scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), 2.0), 0.08, 2.0, 0), mat.Make(0.05));
+          scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 2.0), 0.08, 2.0, 0),
+                    mat.Make(0.05));
         }
       } else {
-        const Eigen::Vector2d c = p + side * (w - 2.2) * n;
+        const Eigen::Vector2d c = p.head<2>() + side * (w - 2.2) * n;
         const Eigen::Vector3d half3(2.0, 0.85, 0.7);
         if (index.DistanceToRectangle(c, yaw, half3.head<2>(), w) > 2.0) {
-          scene.Add(Primitive::Box(Placed(c.x(), c.y(), half3.z(), yaw), half3, 0), mat.Make(0.06));
+          scene.Add(Primitive::Box(Placed(c.x(), c.y(), p.z() + half3.z(), yaw), half3, 0),
+                    mat.Make(0.06));
         }
       }
     }

@@ -36,9 +36,6 @@ class Scene {
   /// triangles hidden inside other solids or behind an enclosure (they can never be observed).
   Mesh GroundTruthMesh(double max_edge_m = 0.1, double max_sagitta_m = 2e-4) const;
 
-  /// Nothing below this height can be observed (street ground); GT triangles there are dropped.
-  void SetGroundHeight(double z_m) { ground_z_m_ = z_m; }
-
   /// True when `p_w` is inside any solid (or outside an enclosure).
   bool InsideAnySolid(const Eigen::Vector3d& p_w, int ignore = -1) const;
 
@@ -47,7 +44,6 @@ class Scene {
   std::vector<Material> materials_;
   Bvh bvh_;
   Aabb bounds_;
-  double ground_z_m_ = -std::numeric_limits<double>::infinity();
 };
 
 /// An ICL-NUIM-like living room, 6 x 5 x 2.8 m centred on the origin with the floor at z = 0:
@@ -55,11 +51,12 @@ class Scene {
 /// thin objects (a 1 cm shelf, 1 cm poles) and gradual curves (a large curved wall).
 Scene BuildRoom(std::uint32_t seed);
 
-/// A KITTI-like street along a ground path (x, y in metres, z = 0 ground): a road corridor of
-/// half-width `road_half_width_m`, building facades on both sides, parked boxes and poles, and a
-/// textured ground. Buildings that would block any part of the path are left out, so the path may
-/// loop and cross itself (e.g. KITTI 00).
-Scene BuildStreet(const std::vector<Eigen::Vector2d>& path_xy, std::uint32_t seed,
+/// A KITTI-like street along a ground path (points on the road surface under the camera, metres):
+/// a road corridor of half-width `road_half_width_m`, building facades on both sides, parked boxes
+/// and poles, and a textured ground of tiles that follow the path's slope (KITTI sequences climb
+/// and descend tens of metres). Solids that would block any part of the path are left out, so the
+/// path may loop and cross itself (e.g. KITTI 00).
+Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed,
                   double road_half_width_m = 7.0);
 
 }  // namespace dg::synth

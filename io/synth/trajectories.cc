@@ -21,7 +21,6 @@ Pose LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target) {
 
 namespace {
 
-constexpr double kStreetCameraHeightM = 1.65;
 constexpr double kLoopLengthM = 400.0;
 constexpr double kLoopWidthM = 180.0;
 
@@ -50,11 +49,13 @@ Trajectory RoomTrajectory(TrajectoryKind kind, int frames, double rate_hz) {
       case TrajectoryKind::kFast: {
         const double turns = kind == TrajectoryKind::kFast ? 4.0 : 1.0;
         const double a = 2.0 * M_PI * turns * s;
-        const Eigen::Vector3d eye(1.5 * std::cos(a), 1.2 * std::sin(a), 1.3 + 0.2 * std::sin(3 * a));
+        const Eigen::Vector3d eye(1.5 * std::cos(a), 1.2 * std::sin(a),
+                                  1.3 + 0.2 * std::sin(3 * a));
         const Eigen::Vector3d target(0.3 * std::cos(2 * a), 0.3 * std::sin(2 * a), 0.7);
         T = LookAt(eye, target);
         if (kind == TrajectoryKind::kFast) {
-          T = Shake(T, 0.08 * std::sin(17.0 * a), 0.08 * std::sin(13.0 * a), 0.05 * std::sin(11.0 * a));
+          T = Shake(T, 0.08 * std::sin(17.0 * a), 0.08 * std::sin(13.0 * a),
+                    0.05 * std::sin(11.0 * a));
         }
         break;
       }
@@ -63,14 +64,15 @@ Trajectory RoomTrajectory(TrajectoryKind kind, int frames, double rate_hz) {
         // Loop: a closed figure-eight (Lissajous 1:2); walk: an open 60 % of a wider curve.
         const double a = kind == TrajectoryKind::kLoop ? 2.0 * M_PI * s : 1.2 * M_PI * s + 0.3;
         auto eye_at = [&](double b) {
-          return Eigen::Vector3d(1.6 * std::sin(b), 1.1 * std::sin(2.0 * b), 1.4 + 0.1 * std::cos(b));
+          return Eigen::Vector3d(1.6 * std::sin(b), 1.1 * std::sin(2.0 * b),
+                                 1.4 + 0.1 * std::cos(b));
         };
         const Eigen::Vector3d eye = eye_at(a);
         Eigen::Vector3d ahead = eye_at(a + 0.15) - eye;
         ahead.z() = 0.0;
         // Look ahead and a little down, towards the middle of the room.
-        const Eigen::Vector3d target = eye + 2.0 * ahead.normalized() - 0.25 * eye +
-                                       Eigen::Vector3d(0, 0, -0.6);
+        const Eigen::Vector3d target =
+            eye + 2.0 * ahead.normalized() - 0.25 * eye + Eigen::Vector3d(0, 0, -0.6);
         T = LookAt(eye, target);
         break;
       }
@@ -154,14 +156,22 @@ Trajectory KittiToStreetWorld(const Trajectory& kitti) {
       0, -1, 0;
   T_street_kitti.translation() = Eigen::Vector3d(0, 0, kStreetCameraHeightM);
   Trajectory out;
-  for (const StampedPose& p : kitti.poses()) out.Add(p.t_ns, T_street_kitti * p.T_w_c);
+  for (const StampedPose& p : kitti.poses()) {
+    Pose T = T_street_kitti * p.T_w_c;
+    // KITTI's ground truth is inconsistent in height between passes over the same road (by 1.85 m
+    // at frames 561 / 1400 of sequence 00), which no single ground can carry: drive on the level.
+    T.translation().z() = kStreetCameraHeightM;
+    out.Add(p.t_ns, T);
+  }
   return out;
 }
 
-std::vector<Eigen::Vector2d> GroundPath(const Trajectory& trajectory) {
-  std::vector<Eigen::Vector2d> path;
+std::vector<Eigen::Vector3d> GroundPath(const Trajectory& trajectory) {
+  std::vector<Eigen::Vector3d> path;
   path.reserve(trajectory.size());
-  for (const StampedPose& p : trajectory.poses()) path.push_back(p.T_w_c.translation().head<2>());
+  for (const StampedPose& p : trajectory.poses()) {
+    path.push_back(p.T_w_c.translation() - Eigen::Vector3d(0, 0, kStreetCameraHeightM));
+  }
   return path;
 }
 

@@ -29,7 +29,8 @@ TempDir::TempDir() {
   std::random_device rd;
   const fs::path base = fs::temp_directory_path();
   for (int attempt = 0; attempt < 100; ++attempt) {
-    const fs::path p = base / ("dg_test_" + std::to_string(::getpid()) + "_" + std::to_string(rd()));
+    const fs::path p =
+        base / ("dg_test_" + std::to_string(::getpid()) + "_" + std::to_string(rd()));
     if (fs::create_directory(p)) {
       path_ = p.string();
       return;

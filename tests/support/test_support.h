@@ -15,11 +15,11 @@ std::string SharedDataDir();
 std::string SharedDataPath(const std::string& name);
 
 /// Skips the current test with a visible message when the real dataset `name` is absent.
-#define DG_REQUIRE_DATA(var, name)                                                       \
-  const std::string var = ::dg::test::SharedDataPath(name);                              \
-  if (var.empty()) {                                                                     \
-    GTEST_SKIP() << "real data '" << (name) << "' not found under "                      \
-                 << ::dg::test::SharedDataDir() << " (set DG_SHARED_DATA_DIR); skipped"; \
+#define DG_REQUIRE_DATA(var, name)                                                                 \
+  const std::string var = ::dg::test::SharedDataPath(name);                                        \
+  if (var.empty()) {                                                                               \
+    GTEST_SKIP() << "real data '" << (name) << "' not found under " << ::dg::test::SharedDataDir() \
+                 << " (set DG_SHARED_DATA_DIR); skipped";                                          \
   }
 
 /// A fresh temporary folder, removed with its contents on destruction.

@@ -149,7 +149,9 @@ TEST(PlyTest, BinaryRoundTripIsExact) {
   const std::string face0 = Bytes().Put<std::uint8_t>(3).Put(0).Put(1).Put(2).str();
   EXPECT_EQ(bytes.substr(header.size() + 5 * kVertexBytes, kFaceBytes), face0);
   ExpectMeshesEqual(ReadPly(path), mesh);
-  EXPECT_EQ(fs::directory_iterator(dir.path())->path().filename(), "mesh.ply");  // no temp left
+  int files = 0;
+  for ([[maybe_unused]] const auto& entry : fs::directory_iterator(dir.path())) ++files;
+  EXPECT_EQ(files, 1);  // no temporary left behind
 }
 
 TEST(PlyTest, AsciiRoundTripIsExact) {
@@ -320,6 +322,27 @@ TEST(PlyTest, FloatColoursAreScaled) {
   ASSERT_EQ(m.colors.size(), 2u);
   EXPECT_EQ(m.colors[0], Color8(255, 128, 0));  // 127.5 rounds up
   EXPECT_EQ(m.colors[1], Color8(255, 0, 1));    // clamped, 0.51 rounds to 1
+}
+
+TEST(PlyTest, AsciiUnderflowReadsAsZeroOverflowIsAnError) {
+  test::TempDir dir;
+  const std::string path = dir / "tiny.ply";
+  test::WriteTextFile(path,
+                      "ply\nformat ascii 1.0\nelement vertex 1\n"
+                      "property float x\nproperty float y\nproperty double z\n"
+                      "end_header\n"
+                      "1e-50 1.4e-45 1e-400\n");
+  const Mesh m = ReadPly(path);
+  ASSERT_EQ(m.vertices.size(), 1u);
+  EXPECT_EQ(m.vertices[0], Eigen::Vector3f(0.0f, std::numeric_limits<float>::denorm_min(), 0.0f));
+
+  test::WriteTextFile(path,
+                      "ply\nformat ascii 1.0\nelement vertex 1\n"
+                      "property float x\nproperty float y\nproperty float z\n"
+                      "end_header\n"
+                      "0 1e39 0\n");
+  EXPECT_EQ(InputErrorMessage([&] { ReadPly(path); }),
+            path + ":8: vertex 0: property 'y' value '1e39' is out of range for float");
 }
 
 // ---------------------------------------------------------------------------------------------

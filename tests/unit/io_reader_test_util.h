@@ -46,7 +46,8 @@ inline void WriteImage(const std::string& path, const cv::Mat& image) {
 inline cv::Mat GrayPattern(int width, int height, int seed) {
   cv::Mat image(height, width, CV_8UC1);
   for (int r = 0; r < height; ++r) {
-    for (int c = 0; c < width; ++c) image.at<std::uint8_t>(r, c) = static_cast<std::uint8_t>((r * 7 + c * 3 + seed * 11) % 256);
+    for (int c = 0; c < width; ++c)
+      image.at<std::uint8_t>(r, c) = static_cast<std::uint8_t>((r * 7 + c * 3 + seed * 11) % 256);
   }
   return image;
 }
@@ -56,8 +57,8 @@ inline cv::Mat ColorPattern(int width, int height, int seed) {
   for (int r = 0; r < height; ++r) {
     for (int c = 0; c < width; ++c) {
       image.at<cv::Vec3b>(r, c) = cv::Vec3b(static_cast<std::uint8_t>((r + seed) % 256),
-                                             static_cast<std::uint8_t>((c * 2) % 256),
-                                             static_cast<std::uint8_t>((r + c + seed * 5) % 256));
+                                            static_cast<std::uint8_t>((c * 2) % 256),
+                                            static_cast<std::uint8_t>((r + c + seed * 5) % 256));
     }
   }
   return image;
@@ -73,7 +74,8 @@ inline cv::Mat Depth16(int width, int height, std::uint16_t value) {
 /// Cuts `path` to `fraction` of its size (a truncated download).
 inline void TruncateFile(const std::string& path, double fraction = 0.5) {
   const auto size = std::filesystem::file_size(path);
-  std::filesystem::resize_file(path, static_cast<std::uintmax_t>(static_cast<double>(size) * fraction));
+  std::filesystem::resize_file(path,
+                               static_cast<std::uintmax_t>(static_cast<double>(size) * fraction));
 }
 
 inline std::string ReadAll(const std::string& path) {
@@ -107,12 +109,14 @@ inline void MakeKitti(const std::string& dir, const KittiLayout& layout = {}) {
   for (int i = 0; i < layout.frames; ++i) {
     const std::string name = Fmt("%06d.png", i);
     WriteImage(dir + "/" + layout.left + "/" + name, GrayPattern(layout.width, layout.height, i));
-    WriteImage(dir + "/" + layout.right + "/" + name, GrayPattern(layout.width, layout.height, i + 100));
+    WriteImage(dir + "/" + layout.right + "/" + name,
+               GrayPattern(layout.width, layout.height, i + 100));
   }
   WriteTextFile(dir + "/calib.txt", kKittiCalibLabelled);
   if (layout.times) {
     std::string times;
-    for (int i = 0; i < layout.frames; ++i) times += Fmt("%d", i) + "e-1\n";  // i * 0.1 s, exponent notation
+    for (int i = 0; i < layout.frames; ++i)
+      times += Fmt("%d", i) + "e-1\n";  // i * 0.1 s, exponent notation
     WriteTextFile(dir + "/times.txt", times);
   }
   if (layout.poses) {
@@ -143,13 +147,15 @@ inline void MakeTum(const std::string& dir, int frames = 4, bool camera_txt = tr
     const std::string tr = TumTimeName(TumRgbTime(i));
     const std::string td = TumTimeName(TumDepthTime(i));
     WriteImage(dir + "/rgb/" + tr + ".png", ColorPattern(kTumWidth, kTumHeight, i));
-    WriteImage(dir + "/depth/" + td + ".png", Depth16(kTumWidth, kTumHeight, static_cast<std::uint16_t>(5000 + 1000 * i)));
+    WriteImage(dir + "/depth/" + td + ".png",
+               Depth16(kTumWidth, kTumHeight, static_cast<std::uint16_t>(5000 + 1000 * i)));
     rgb += tr + " rgb/" + tr + ".png\n";
     depth += td + " depth/" + td + ".png\n";
   }
   WriteTextFile(dir + "/rgb.txt", rgb);
   WriteTextFile(dir + "/depth.txt", depth);
-  if (camera_txt) WriteTextFile(dir + "/camera.txt", "# fx fy cx cy width height\n30 31 15.5 11.5 32 24\n");
+  if (camera_txt)
+    WriteTextFile(dir + "/camera.txt", "# fx fy cx cy width height\n30 31 15.5 11.5 32 24\n");
   if (groundtruth) {
     std::string gt = "# ground truth trajectory\n# timestamp tx ty tz qx qy qz qw\n";
     for (int k = 0; k < 100 * frames / 30 + 20; ++k) {
@@ -180,7 +186,8 @@ inline void MakeSevenScenes(const std::string& dir, int frames = 3, int first = 
   for (int n = first; n < first + frames; ++n) {
     const std::string base = dir + "/" + Fmt("frame-%06d", n);
     WriteImage(base + ".color.jpg", ColorPattern(kScenesWidth, kScenesHeight, n));
-    cv::Mat depth = Depth16(kScenesWidth, kScenesHeight, static_cast<std::uint16_t>(1000 + 100 * n));
+    cv::Mat depth =
+        Depth16(kScenesWidth, kScenesHeight, static_cast<std::uint16_t>(1000 + 100 * n));
     depth.at<std::uint16_t>(0, 1) = 65535;
     WriteImage(base + ".depth.png", depth);
     WriteTextFile(base + ".pose.txt", SevenScenesPose(0.1 * n));
@@ -202,7 +209,8 @@ inline void MakePosedDepth(const std::string& dir, int frames = 3,
                            const std::string& manifest = kPosedManifest) {
   std::string poses = "# t tx ty tz qx qy qz qw\n";
   for (int i = 0; i < frames; ++i) {
-    WriteImage(dir + "/depth/" + Fmt("%04d.png", i), Depth16(32, 24, static_cast<std::uint16_t>(1500 + i)));
+    WriteImage(dir + "/depth/" + Fmt("%04d.png", i),
+               Depth16(32, 24, static_cast<std::uint16_t>(1500 + i)));
     WriteImage(dir + "/color/" + Fmt("%04d.jpg", i), ColorPattern(32, 24, i));
     poses += Fmt("%d.5 ", 10 + i) + Fmt("%d 0 0 0 0 0 1\n", i);
   }

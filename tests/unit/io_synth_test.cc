@@ -21,6 +21,7 @@
 #include "io/synth/renderer.h"
 #include "io/synth/scene.h"
 #include "io/synth/trajectories.h"
+#include "io/trajectory_io.h"
 #include "tests/support/test_support.h"
 
 namespace dg::synth {
@@ -420,6 +421,48 @@ TEST(SynthGenerator, BadOptionsNameTheKey) {
   EXPECT_THROW(GenerateSequence(o), InputError);
   EXPECT_THROW(ParseSceneKind("moon"), InputError);
   EXPECT_THROW(ParseDepthNoise("pink"), InputError);
+}
+
+}  // namespace
+}  // namespace dg::synth
+
+namespace dg::synth {
+namespace {
+
+TEST(SynthStreetRealPath, KittiZeroZeroDrivesThroughAnOpenStreet) {
+  DG_REQUIRE_DATA(poses, "kitti-gt-poses/00.txt");
+  const Trajectory kitti = ReadTrajectory(poses);
+  const Trajectory world = KittiToStreetWorld(kitti);
+  ASSERT_EQ(world.size(), 4541u);
+  for (const auto& p : world.poses()) ASSERT_NEAR(p.T_w_c.translation().z(), 1.65, 1e-12);
+  // The camera looks horizontally along +x at the start (KITTI z forward -> street x).
+  EXPECT_GT(world[0].T_w_c.linear().col(2).x(), 0.99);
+  const Scene scene = BuildStreet(GroundPath(world), 1);
+  EXPECT_GT(scene.primitives().size(), 500u) << "facades along 3.7 km on both sides";
+  int blocked = 0;
+  for (std::size_t i = 0; i < world.size(); ++i) {
+    const Eigen::Vector3d eye = world[i].T_w_c.translation();
+    if (scene.InsideAnySolid(eye)) {
+      std::string which;
+      for (std::size_t k = 0; k < scene.primitives().size(); ++k) {
+        if (Contains(scene.primitives()[k], eye)) {
+          which += " #" + std::to_string(k) + " type " +
+                   std::to_string(static_cast<int>(scene.primitives()[k].type)) + " centre z " +
+                   std::to_string(scene.primitives()[k].T_w_p.translation().z());
+        }
+      }
+      FAIL() << "camera " << i << " at z " << eye.z() << " inside" << which;
+    }
+    // Nothing stands on the road: the view along the optical axis is free for 4 m.
+    const Ray ahead(eye, world[i].T_w_c.linear().col(2));
+    const Hit hit = scene.Cast(ahead, 1e-6, 4.0);
+    if (hit.primitive >= 0) {
+      ++blocked;
+      ADD_FAILURE() << "frame " << i << ": view blocked at " << hit.t << " m by #" << hit.primitive
+                    << " (type " << static_cast<int>(scene.primitives()[hit.primitive].type) << ")";
+    }
+  }
+  EXPECT_EQ(blocked, 0);
 }
 
 }  // namespace
