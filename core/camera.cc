@@ -40,8 +40,8 @@ Eigen::Matrix3d Camera::K() const {
 }
 
 void StereoRig::Check(const std::string& context) const {
-  left.Check(context);
-  right.Check(context);
+  left.Check(context + " (left camera)");
+  right.Check(context + " (right camera)");
   RequirePositive(baseline_m, context, "baseline_m");
 }
 

@@ -1,5 +1,5 @@
 #pragma once
-// Atomic output: write to "<path>.tmp.<pid>" in the same folder, flush, then rename over `path`.
+// Atomic output: write to "<path>.tmp.<pid>.<n>" in the same folder, flush, then rename over `path`.
 // A crash or a full disk never leaves a half-written output; the previous file stays intact.
 
 #include <functional>

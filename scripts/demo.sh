@@ -1,28 +1,40 @@
 #!/usr/bin/env bash
 # `make demo`: runs the main job on an embedded default.
-# The full pipeline (synthetic street -> VO -> fusion -> BA refresh) is not built yet (issues 3-7);
-# until it is, this demo honestly runs what exists: dataset detection and validation with
-# `dualgrid info` on the real datasets in ../shared/data when they are present.
+# The full pipeline (synthetic street -> VO -> fusion -> BA refresh) is not built yet (issues 4-7);
+# until it is, this demo honestly runs what exists: the synthetic world generator, dataset
+# detection, and the trajectory evaluator on the real data in ../shared/data when present.
 set -euo pipefail
 build_dir=${1:-build}
 bin="$build_dir/bin/dualgrid"
-data=${DG_SHARED_DATA_DIR:-$(cd "$(dirname "$0")/.." && pwd)/../shared/data}
+root=$(cd "$(dirname "$0")/.." && pwd)
+data=${DG_SHARED_DATA_DIR:-$root/../shared/data}
+out=${DG_DEMO_OUT:-$root/out/demo}
+mkdir -p "$out"
 
 echo "== dualgrid demo =="
-echo "NOTE: the mapping pipeline (synth, fuse, track, run) is not implemented yet; this demo shows"
-echo "      what exists today: reading and validating datasets with 'dualgrid info'."
-found=0
+echo "NOTE: fusion, tracking and drift correction (fuse, track, run) are not implemented yet;"
+echo "      this demo shows what exists today."
+echo
+echo "-- 1. a synthetic ICL-NUIM-like room: 60 RGB-D frames with Kinect noise and 1 % outliers"
+"$bin" synth --scene room --frames 60 --noise kinect --outliers 0.01 --out "$out/room"
+echo
+echo "-- 2. the dataset reader detects and validates it"
+"$bin" info --data "$out/room"
 for name in kitti-06-stereo-51 7scenes-redkitchen-500; do
   if [ -d "$data/$name" ]; then
-    found=1
     echo
-    echo "-- dualgrid info --data $data/$name"
+    echo "-- real data: dualgrid info --data $data/$name"
     "$bin" info --data "$data/$name"
   fi
 done
-if [ "$found" -eq 0 ]; then
-  echo "No real datasets found under $data (set DG_SHARED_DATA_DIR); nothing to show yet."
+if [ -f "$data/trajectories/KITTI_00_ORB.txt" ]; then
+  echo
+  echo "-- 3. trajectory evaluation: ORB-SLAM2 on KITTI 00 against ground truth (KITTI devkit metric)"
+  "$bin" eval traj --gt "$data/trajectories/KITTI_00_gt.txt" --est "$data/trajectories/KITTI_00_ORB.txt" \
+    --out "$out/eval_kitti00"
 fi
 echo
-echo "-- dualgrid run (the main job) --"
-if "$bin" run 2>&1; then :; else echo "(exit code $? as expected: not implemented yet)"; fi
+echo "-- the main job, 'dualgrid run', is not built yet:"
+if "$bin" run 2>&1; then :; else echo "(exit code $?: not implemented yet, as it says)"; fi
+echo
+echo "Outputs: $out (room/ with rgb, depth, outlier labels, gt_mesh.ply, synth.json; eval_kitti00/ with traj.json and PNG plots)"
