@@ -1,0 +1,55 @@
+#pragma once
+// Per-stage timings for run reports: a scoped timer adds its duration to a named stage; the
+// report prints mean / p50 / p95 / p99 per stage. Single-threaded by design: each thread keeps
+// its own StageTimes and the owner merges them.
+
+#include <chrono>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace dg {
+
+struct TimingSummary {
+  std::size_t count = 0;
+  double mean_ms = 0.0;
+  double p50_ms = 0.0;
+  double p95_ms = 0.0;
+  double p99_ms = 0.0;
+  double total_ms = 0.0;
+};
+
+class StageTimes {
+ public:
+  void Add(const std::string& stage, double ms) { samples_[stage].push_back(ms); }
+  /// Summary of one stage (zeros when it has no sample). Percentiles are nearest-rank.
+  TimingSummary Summary(const std::string& stage) const;
+  const std::map<std::string, std::vector<double>>& samples() const { return samples_; }
+
+ private:
+  std::map<std::string, std::vector<double>> samples_;
+};
+
+/// Adds the time from construction to destruction to `stage` of `times`.
+class ScopedTimer {
+ public:
+  ScopedTimer(StageTimes* times, std::string stage)
+      : times_(times), stage_(std::move(stage)), start_(std::chrono::steady_clock::now()) {}
+  ~ScopedTimer() {
+    times_->Add(stage_, std::chrono::duration<double, std::milli>(
+                            std::chrono::steady_clock::now() - start_)
+                            .count());
+  }
+  ScopedTimer(const ScopedTimer&) = delete;
+  ScopedTimer& operator=(const ScopedTimer&) = delete;
+
+ private:
+  StageTimes* times_;
+  std::string stage_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+/// Peak resident set size of this process so far, MB (getrusage).
+double PeakRssMb();
+
+}  // namespace dg
