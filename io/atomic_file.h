@@ -1,6 +1,7 @@
 #pragma once
-// Atomic output: write to "<path>.tmp.<pid>.<n>" in the same folder, flush, then rename over `path`.
-// A crash or a full disk never leaves a half-written output; the previous file stays intact.
+// Atomic output: write to "<path>.tmp.<pid>.<n>" in the same folder, flush, then rename over
+// `path`. A crash or a full disk never leaves a half-written output; the previous file stays
+// intact.
 
 #include <functional>
 #include <ostream>
