@@ -129,6 +129,22 @@ bool Config::GetBool(const std::string& key) const {
   return b;
 }
 
+std::string Config::DescribeYaml() const {
+  std::string out;
+  std::string section;
+  for (const ConfigKey& k : schema_) {
+    const auto dot = k.name.rfind('.');
+    const std::string prefix = dot == std::string::npos ? "" : k.name.substr(0, dot);
+    const std::string leaf = dot == std::string::npos ? k.name : k.name.substr(dot + 1);
+    if (prefix != section) {
+      if (!prefix.empty()) out += prefix + ":\n";
+      section = prefix;
+    }
+    out += (prefix.empty() ? "" : "  ") + leaf + ": " + values_.at(k.name) + "  # " + k.doc + "\n";
+  }
+  return out;
+}
+
 std::map<std::string, std::string> Config::Sources() const { return sources_; }
 std::map<std::string, std::string> Config::Values() const { return values_; }
 

@@ -41,6 +41,8 @@ class Config {
   /// All values as strings, for reports.
   std::map<std::string, std::string> Values() const;
   const std::vector<ConfigKey>& schema() const { return schema_; }
+  /// The current values as a commented YAML document (nested by the dotted keys).
+  std::string DescribeYaml() const;
 
  private:
   const ConfigKey& Find(const std::string& key, const std::string& file, int line) const;

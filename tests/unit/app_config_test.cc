@@ -46,6 +46,16 @@ TEST(Config, DefaultsFileAndOverrides) {
   EXPECT_EQ(c.Sources().at("voxel_size_m"), "--set");
 }
 
+TEST(Config, DescribeYamlLoadsBackToTheSameValues) {
+  test::TempDir dir;
+  Config c(Schema());
+  c.Set("voxel_size_m=0.05");
+  test::WriteTextFile(dir / "d.yaml", c.DescribeYaml());
+  Config d(Schema());
+  d.LoadFile(dir / "d.yaml");
+  EXPECT_EQ(d.Values(), c.Values());
+}
+
 TEST(Config, UnknownKeyNamesFileLineAndKey) {
   test::TempDir dir;
   test::WriteTextFile(dir / "c.yaml", "integrator: rls\nmesh:\n  min_wieght: 2\n");
