@@ -323,7 +323,9 @@ class PathIndex {
  private:
   int Key(double v) const { return static_cast<int>(std::floor(v / cell_)); }
   static std::int64_t Pack(int x, int y) {
-    return (static_cast<std::int64_t>(x) << 32) ^ static_cast<std::uint32_t>(y);
+    return static_cast<std::int64_t>(
+        (static_cast<std::uint64_t>(static_cast<std::uint32_t>(x)) << 32) |
+        static_cast<std::uint32_t>(y));
   }
   void Insert(const Sample& s) { cells_[Pack(Key(s.p.x()), Key(s.p.y()))].push_back(s); }
   double cell_;
