@@ -80,4 +80,21 @@ struct BenchArgs {
 void AddBenchCommand(CLI::App* app, BenchArgs* args);
 int RunBench(const BenchArgs& args);
 
+struct FuseArgs {
+  CLI::App* command = nullptr;  ///< set by AddFuseCommand
+  std::string data;
+  std::string out;
+  std::string config;
+  std::vector<std::string> sets;
+  std::string integrator;
+  std::string voxel_size;
+  std::string format;
+  std::string camera_preset;
+  std::string poses;
+  bool print_config = false;
+};
+
+void AddFuseCommand(CLI::App* app, FuseArgs* args);
+int RunFuse(const FuseArgs& args);
+
 }  // namespace dg::cli

@@ -25,7 +25,6 @@ struct Stub {
 };
 
 constexpr Stub kStubs[] = {
-    {"fuse", "Fuse a dataset with supplied poses into a TSDF map and mesh", "issue 4"},
     {"track", "Run the visual odometry front end alone", "issue 5"},
     {"run", "Run the whole system: tracking, fusion, bundle adjustment, refresh", "issue 7"},
     {"experiment", "Reproduce the thesis experiments (convergence, farsighted, noise-room, ...)",
@@ -56,6 +55,8 @@ int main(int argc, char** argv) {
   dg::cli::AddSynthCommand(&app, &synth_args);
   dg::cli::EvalArgs eval_args;
   dg::cli::AddEvalCommand(&app, &eval_args);
+  dg::cli::FuseArgs fuse_args;
+  dg::cli::AddFuseCommand(&app, &fuse_args);
   dg::cli::BenchArgs bench_args;
   dg::cli::AddBenchCommand(&app, &bench_args);
 
@@ -76,6 +77,7 @@ int main(int argc, char** argv) {
   try {
     if (info->parsed()) return dg::cli::RunInfo(info_args);
     if (synth_args.command->parsed()) return dg::cli::RunSynth(synth_args);
+    if (fuse_args.command->parsed()) return dg::cli::RunFuse(fuse_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_args.render->parsed() || std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
                                                    [](CLI::App* s) { return s->parsed(); })) {

@@ -8,6 +8,7 @@ target_compile_definitions(dg_test_support PUBLIC DG_SHARED_DATA_DIR="${DG_SHARE
 # One executable per module keeps relinks small; files are tests/unit/<module>_*_test.cc.
 file(GLOB DG_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/core_*_test.cc)
 file(GLOB DG_IO_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/io_*_test.cc)
+file(GLOB DG_MAPPING_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/mapping_*_test.cc)
 file(GLOB DG_EVAL_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/eval_*_test.cc)
 file(GLOB DG_APP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/app_*_test.cc)
 
@@ -24,5 +25,6 @@ endfunction()
 
 dg_add_test_executable(dg_core_tests SOURCES ${DG_CORE_TESTS} DEPS dg::core)
 dg_add_test_executable(dg_io_tests SOURCES ${DG_IO_TESTS} DEPS dg::io ${DG_OPENCV_LIBS} opencv_features2d)
+dg_add_test_executable(dg_mapping_tests SOURCES ${DG_MAPPING_TESTS} DEPS dg::mapping dg::eval dg::io)
 dg_add_test_executable(dg_eval_tests SOURCES ${DG_EVAL_TESTS} DEPS dg::eval dg::io)
 dg_add_test_executable(dg_app_tests SOURCES ${DG_APP_TESTS} DEPS dg::pipeline dg::io nlohmann_json::nlohmann_json)

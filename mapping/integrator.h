@@ -1,0 +1,110 @@
+#pragma once
+// Projective TSDF integration of depth images (ALGORITHMS.md §1-§4; docs/mapping.md).
+//
+// Every integrator runs the same projective scheme (§2): allocate the 8^3 voxel blocks that the
+// truncation band [z - mu, z + mu] of each valid depth ray passes through, then update every voxel
+// of those blocks in parallel (TBB, one task per block range): voxel centre -> camera -> nearest
+// pixel, d = Z(u, v) - p_c.z, skip d < -mu, measurement y = D^(d), weight w (§3), and fuse (y, w)
+// into (D, W) by the integrator's rule. Live fusion and re-fusion run the same code on
+// different grids.
+
+#include <memory>
+#include <opencv2/core/mat.hpp>
+#include <string>
+
+#include "core/camera.h"
+#include "core/pose.h"
+#include "mapping/tsdf_grid.h"
+
+namespace dg::mapping {
+
+/// Truncation of the signed distance d (ALGORITHMS.md §2).
+enum class TruncationKind {
+  kLinear,    ///< D^ = clamp(d / mu, -1, 1)
+  kLogistic,  ///< D^ = tanh(k d / 2) = 1 - 2 / (1 + e^{k d}) (thesis Eq. 4.5)
+};
+
+/// Per-measurement weight w (ALGORITHMS.md §1, §3).
+enum class WeightMode {
+  kConstant,         ///< w = constant_weight
+  kStructuredLight,  ///< w = (sigma_ref / sigma(z))^2, sigma = 0.0012 + 0.0019 (z - 0.4)^2
+  kStereo,           ///< w = (sigma_ref / sigma(z))^2, sigma = z^2 sigma_d / (fx B)
+};
+
+struct IntegratorOptions {
+  TruncationKind truncation = TruncationKind::kLinear;  ///< §2
+  /// kLogistic: k of tanh(k d / 2), 1/metres; 0 = 4 / truncation_m of the grid (D^(mu) = 0.964).
+  double logistic_k_per_m = 0.0;
+
+  WeightMode weight_mode = WeightMode::kConstant;  ///< §3
+  double constant_weight = 1.0;                    ///< kConstant: w per measurement (> 0)
+  /// Noise models: the sigma that gets weight 1, metres (> 0). Scaling 1 / sigma^2 by sigma_ref^2
+  /// leaves the weighted average unchanged and keeps W, max_weight and mesh min_weight in units
+  /// of "measurements with sigma_ref noise".
+  double noise_reference_sigma_m = 0.01;
+  double stereo_disparity_sigma_px = 0.3;  ///< kStereo: disparity noise sigma_d, pixels (> 0)
+  double stereo_baseline_m = 0.0;          ///< kStereo: baseline B, metres (> 0 when kStereo)
+  /// Multiply w by cos(theta), theta between the viewing ray and the surface normal estimated
+  /// from the depth image (central differences; 1 where no normal can be estimated).
+  bool weight_by_view_angle = false;
+
+  double max_weight = 1e4;    ///< W_max: W <- min(W + w, W_max) (> 0)
+  double min_depth_m = 0.1;   ///< depths below are invalid, metres (>= 0)
+  double max_depth_m = 10.0;  ///< depths above are invalid, metres (> min_depth_m)
+
+  // --- rls (ALGORITHMS.md §4) ---
+  double rls_forgetting = 1.0;    ///< alpha in (0, 1]: P <- (1 - K) P / alpha; 1 = no forgetting
+  double rls_min_gain = 0.0;      ///< K_min in [0, 1): K <- max(K, K_min)
+  double rls_reset_weight = 1.0;  ///< RlsIntegrator::ResetGain caps W = 1/P at this (>= 0)
+
+  /// Throws InputError naming the offending key (the field name).
+  void Check() const;
+};
+
+const char* ToString(TruncationKind kind);  ///< "linear", "logistic"
+const char* ToString(WeightMode mode);      ///< "constant", "structured_light", "stereo"
+/// Inverse of ToString; throws InputError(key) listing the accepted names.
+TruncationKind ParseTruncationKind(const std::string& name, const std::string& key = "truncation");
+WeightMode ParseWeightMode(const std::string& name, const std::string& key = "weight_mode");
+
+/// Every field as "key=value" separated by spaces (stored as grid metadata).
+std::string DescribeOptions(const IntegratorOptions& options);
+
+/// The truncated measurement D^ for signed distance d_m (ALGORITHMS.md §2).
+double TruncatedDistance(const IntegratorOptions& options, double d_m, double truncation_m);
+/// The measurement weight w for depth z_m (ALGORITHMS.md §1, §3); fx_px is the camera's focal
+/// length (kStereo), cos_theta the view-angle cosine (used when weight_by_view_angle).
+double MeasurementWeight(const IntegratorOptions& options, double z_m, double fx_px,
+                         double cos_theta = 1.0);
+
+class Integrator {
+ public:
+  explicit Integrator(const IntegratorOptions& options);
+  virtual ~Integrator() = default;
+  Integrator(const Integrator&) = delete;
+  Integrator& operator=(const Integrator&) = delete;
+
+  /// The factory name ("weighted", "rls").
+  virtual std::string Name() const = 0;
+  const IntegratorOptions& options() const { return options_; }
+
+  /// Fuses one depth image into `grid` (ALGORITHMS.md §2 and the integrator's rule).
+  /// depth_m: CV_32FC1, camera.width x camera.height, metres along the optical axis, NaN / 0 /
+  /// outside [min_depth_m, max_depth_m] = invalid. color: empty or CV_8UC3 BGR of the same size
+  /// (used when the grid has colour). T_w_c maps camera to world. Sets the grid metadata
+  /// "integrator" and "integrator_parameters". Throws InputError (key "depth", "color" or a
+  /// camera field) for malformed input. The integrator keeps no per-call state: one instance
+  /// may serve several grids, one call at a time per grid (the grid's single writer).
+  virtual void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
+                         TsdfGrid* grid, const cv::Mat& color = {}) = 0;
+
+ protected:
+  IntegratorOptions options_;
+};
+
+/// "weighted" (Curless-Levoy, §3) or "rls" (§4). Calls options.Check(). Throws InputError with
+/// key 'integrator' for any other name.
+std::unique_ptr<Integrator> MakeIntegrator(const std::string& name,
+                                           const IntegratorOptions& options);
+
+}  // namespace dg::mapping

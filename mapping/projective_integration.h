@@ -1,0 +1,154 @@
+#pragma once
+// Internal to dg::mapping: the projective integration scheme shared by all integrators
+// (ALGORITHMS.md §2). Include only from mapping/*.cc (it pulls in OpenVDB through vdb_types.h).
+//
+// Integrate = PrepareFrame (checks, per-pixel depth and weight) -> AllocateBlocks (walk the band
+// [Z - mu, Z + mu] of every valid ray through the 8^3 blocks, 3-D DDA at block resolution) ->
+// UpdateBlocks (parallel over the frame's blocks; per voxel a fusion rule `Update`).
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <opencv2/core/mat.hpp>
+#include <vector>
+
+#include "mapping/integrator.h"
+#include "mapping/vdb_types.h"
+
+namespace dg::mapping::internal {
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "value-mask bytes assume little endian");
+
+/// One depth frame made ready for the voxel loop.
+struct PreparedFrame {
+  int width = 0;
+  int height = 0;
+  float fx = 0, fy = 0, cx = 0, cy = 0;
+  std::vector<float> depth_m;  ///< row-major; NaN where invalid or outside [min, max] depth
+  std::vector<float> weight;   ///< row-major per-pixel w; empty = constant_weight everywhere
+  float constant_weight = 1.0f;
+  const cv::Mat* color = nullptr;                       ///< CV_8UC3 BGR, or null when not fused
+  Eigen::Matrix3d R_c_w = Eigen::Matrix3d::Identity();  ///< world -> camera rotation
+  Eigen::Vector3d t_c_w = Eigen::Vector3d::Zero();
+  Pose T_w_c = Pose::Identity();
+  double voxel_size_m = 0.0;
+  float truncation_m = 0.0f;
+  TruncationKind truncation = TruncationKind::kLinear;
+  float logistic_k_per_m = 0.0f;  ///< resolved (never 0 when kLogistic)
+};
+
+/// Checks the inputs (InputError with key "depth", "color" or a camera field) and computes the
+/// per-pixel depth and weight images.
+PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& depth_m,
+                           const Camera& camera, const Pose& T_w_c, const cv::Mat& color,
+                           const TsdfGrid& grid);
+
+/// The leaves of one block in the three trees (color null without a colour grid).
+struct BlockRefs {
+  TsdfLeaf* tsdf = nullptr;
+  WeightLeaf* weight = nullptr;
+  ColorLeaf* color = nullptr;
+};
+
+/// Allocates (touches) every block crossed by the truncation band of a valid ray and returns the
+/// frame's blocks, sorted by origin, without duplicates.
+std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& frame, TsdfGrid* grid);
+
+/// Sets the grid metadata "integrator" and "integrator_parameters".
+void StampMetadata(const std::string& name, const IntegratorOptions& options, TsdfGrid* grid);
+
+/// Runs `update(y, w, &D, &W) -> gain K` on every voxel of `blocks` that the frame observes
+/// (ALGORITHMS.md §2: centre -> camera -> nearest pixel, d = Z - p_c.z, skip d < -mu). Colour,
+/// when fused, follows the same gain on every updated voxel: c <- c + K (c_new - c), so it is
+/// defined wherever W > 0 (give colour with every frame or with none).
+template <typename Update>
+void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
+                  const Update& update) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks.size(), 4), [&](const auto& range) {
+    // Local copies: the stores into the voxel buffers could alias anything reached through a
+    // reference, which would make the compiler reload every constant per voxel.
+    const float mu = f.truncation_m;
+    const float inv_mu = 1.0f / mu;
+    const float half_k = 0.5f * f.logistic_k_per_m;
+    const bool logistic = f.truncation == TruncationKind::kLogistic;
+    const float fx = f.fx, fy = f.fy, cx = f.cx, cy = f.cy;
+    const int width = f.width;
+    const float u_max = static_cast<float>(f.width) - 0.5f;
+    const float v_max = static_cast<float>(f.height) - 0.5f;
+    const float* const depth = f.depth_m.data();
+    const float* const weights = f.weight.empty() ? nullptr : f.weight.data();
+    const float constant_weight = f.constant_weight;
+    const cv::Mat* const color = f.color;
+    const double tau = f.voxel_size_m;
+    const Eigen::Matrix3d R_c_w = f.R_c_w;
+    const Eigen::Vector3d t_c_w = f.t_c_w;
+    const Eigen::Vector3f step_x = (R_c_w.col(0) * tau).cast<float>();
+    const Eigen::Vector3f step_y = (R_c_w.col(1) * tau).cast<float>();
+    const Eigen::Vector3f step_z = (R_c_w.col(2) * tau).cast<float>();
+    const Update fuse = update;  // a copy of the (small) rule and its parameters
+    for (std::size_t b = range.begin(); b != range.end(); ++b) {
+      const BlockRefs& block = blocks[b];
+      const openvdb::Coord o = block.tsdf->origin();
+      float* const D = block.tsdf->buffer().data();
+      float* const W = block.weight->buffer().data();
+      std::int32_t* const C = (block.color && color) ? block.color->buffer().data() : nullptr;
+      // Centre of the block's first voxel in the camera frame; float offsets inside the block.
+      const Eigen::Vector3d p0_w =
+          (Eigen::Vector3d(o.x(), o.y(), o.z()) + Eigen::Vector3d::Constant(0.5)) * tau;
+      const Eigen::Vector3f p0_c = (R_c_w * p0_w + t_c_w).cast<float>();
+      for (int x = 0; x < kBlockDim; ++x) {
+        for (int y = 0; y < kBlockDim; ++y) {
+          const Eigen::Vector3f row =
+              p0_c + static_cast<float>(x) * step_x + static_cast<float>(y) * step_y;
+          const int row_offset = (x << (2 * kBlockLog2Dim)) | (y << kBlockLog2Dim);
+          std::uint8_t updated = 0;  // bit z: voxel row_offset + z was updated
+          for (int z = 0; z < kBlockDim; ++z) {
+            const Eigen::Vector3f p = row + static_cast<float>(z) * step_z;
+            if (!(p.z() > 1e-6f)) continue;
+            const float inv_z = 1.0f / p.z();
+            const float u = fx * p.x() * inv_z + cx;
+            const float v = fy * p.y() * inv_z + cy;
+            if (!(u >= -0.5f && u < u_max && v >= -0.5f && v < v_max)) continue;
+            const int ui = static_cast<int>(u + 0.5f);
+            const int vi = static_cast<int>(v + 0.5f);
+            const int pixel = vi * width + ui;
+            const float d = depth[pixel] - p.z();  // NaN depth fails the next test
+            if (!(d >= -mu)) continue;
+            const float w = weights ? weights[pixel] : constant_weight;
+            if (!(w > 0.0f)) continue;
+            const float measurement =
+                logistic ? std::tanh(half_k * d) : std::clamp(d * inv_mu, -1.0f, 1.0f);
+            const int n = row_offset | z;
+            const float gain = fuse(measurement, w, &D[n], &W[n]);
+            updated |= static_cast<std::uint8_t>(1u << z);
+            if (C) {
+              const std::uint8_t* bgr = color->ptr<std::uint8_t>(vi) + 3 * ui;
+              const std::int32_t old = C[n];
+              auto blend = [gain](int c_old, int c_new) {
+                return std::clamp(
+                    static_cast<int>(std::lround(c_old + gain * static_cast<float>(c_new - c_old))),
+                    0, 255);
+              };
+              C[n] = PackColor(blend((old >> 16) & 0xFF, bgr[2]), blend((old >> 8) & 0xFF, bgr[1]),
+                               blend(old & 0xFF, bgr[0]));
+            }
+          }
+          if (updated) {
+            // One z-row of 8 voxels is one byte of the 512-bit value masks (little endian).
+            const auto byte = static_cast<openvdb::Index>(row_offset >> kBlockLog2Dim);
+            block.tsdf->getValueMask().template getWord<std::uint8_t>(byte) |= updated;
+            block.weight->getValueMask().template getWord<std::uint8_t>(byte) |= updated;
+            if (block.color)
+              block.color->getValueMask().template getWord<std::uint8_t>(byte) |= updated;
+          }
+        }
+      }
+    }
+  });
+}
+
+}  // namespace dg::mapping::internal
