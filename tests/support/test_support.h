@@ -5,7 +5,21 @@
 
 #include <string>
 
+#include "core/error.h"
+
 namespace dg::test {
+
+/// The what() of the InputError that `f` throws; a test failure (and "") when it throws none.
+template <typename F>
+std::string InputErrorMessage(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  ADD_FAILURE() << "expected an InputError";
+  return "";
+}
 
 /// The folder with the real datasets (CMake cache variable DG_SHARED_DATA_DIR, overridable by the
 /// environment variable of the same name).

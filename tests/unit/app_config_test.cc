@@ -20,18 +20,12 @@ std::vector<ConfigKey> Schema() {
           {"refresh.enabled", ConfigType::kBool, "true", "refresh on/off"}};
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "no error";
-}
+std::string ErrorOf(const std::function<void()>& f) { return test::InputErrorMessage(f); }
 
 TEST(Config, DefaultsFileAndOverrides) {
   test::TempDir dir;
-  test::WriteTextFile(dir / "c.yaml", "integrator: rls\nmesh:\n  min_weight: 2.5\nrefresh:\n  enabled: false\n");
+  test::WriteTextFile(dir / "c.yaml",
+                      "integrator: rls\nmesh:\n  min_weight: 2.5\nrefresh:\n  enabled: false\n");
   Config c(Schema());
   EXPECT_DOUBLE_EQ(c.GetDouble("voxel_size_m"), 0.02);
   c.LoadFile(dir / "c.yaml");

@@ -6,9 +6,12 @@
 
 #include "core/camera.h"
 #include "core/error.h"
+#include "tests/support/test_support.h"
 
 namespace dg {
 namespace {
+
+using test::InputErrorMessage;
 
 Camera TestCamera() {
   Camera c;
@@ -22,17 +25,6 @@ Camera TestCamera() {
 }
 
 // The message of the InputError `f` throws; fails the test if it throws nothing.
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
-}
-
 TEST(CameraTest, ProjectHandComputed) {
   const Camera c = TestCamera();
   // u = 500 * 1 / 4 + 320 = 445, v = 400 * -2 / 4 + 240 = 40.

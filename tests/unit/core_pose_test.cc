@@ -6,20 +6,12 @@
 
 #include "core/error.h"
 #include "core/pose.h"
+#include "tests/support/test_support.h"
 
 namespace dg {
 namespace {
 
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
-}
+using test::InputErrorMessage;
 
 bool Contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;

@@ -4,20 +4,12 @@
 
 #include "core/error.h"
 #include "core/trajectory.h"
+#include "tests/support/test_support.h"
 
 namespace dg {
 namespace {
 
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
-}
+using test::InputErrorMessage;
 
 Pose Translation(double x, double y, double z) {
   Pose T = Pose::Identity();

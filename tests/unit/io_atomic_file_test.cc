@@ -14,6 +14,8 @@
 namespace dg {
 namespace {
 
+using test::InputErrorMessage;
+
 namespace fs = std::filesystem;
 
 std::string ReadAll(const std::string& path) {
@@ -29,17 +31,6 @@ std::vector<std::string> FileNames(const std::string& dir) {
     names.push_back(entry.path().filename().string());
   }
   return names;
-}
-
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
 }
 
 TEST(AtomicFileTest, WritesAndReplaces) {

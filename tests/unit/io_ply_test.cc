@@ -20,6 +20,8 @@
 namespace dg {
 namespace {
 
+using test::InputErrorMessage;
+
 namespace fs = std::filesystem;
 
 std::string ReadAll(const std::string& path) {
@@ -32,17 +34,6 @@ std::string ReadAll(const std::string& path) {
 void WriteBytes(const std::string& path, const std::string& bytes) {
   std::ofstream out(path, std::ios::binary);
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-}
-
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
 }
 
 bool Contains(const std::string& s, const std::string& part) {

@@ -10,16 +10,7 @@
 namespace dg {
 namespace {
 
-template <typename F>
-std::string InputErrorMessage(F&& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an InputError";
-  return "";
-}
+using test::InputErrorMessage;
 
 std::vector<std::string> Tokens(const std::string& joined_by_space) {
   std::vector<std::string> out;
