@@ -3,16 +3,20 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <vector>
 
 #include "app/commands.h"
 #include "core/error.h"
 #include "io/json_io.h"
+#include "io/synth/noise.h"
 #include "io/synth/renderer.h"
 #include "io/synth/scene.h"
 #include "io/synth/trajectories.h"
+#include "mapping/sorf.h"
 
 namespace dg::cli {
 
@@ -26,6 +30,13 @@ void AddBenchCommand(CLI::App* app, BenchArgs* args) {
   render->add_option("--frames", args->frames, "Views to render")->capture_default_str();
   render->add_option("--out", args->out, "Write the figures as JSON to this file");
   args->render = render;
+  CLI::App* sorf = bench->add_subcommand(
+      "sorf", "SORF outlier filter: time per 640x480 frame on one thread, recall, inlier loss");
+  sorf->add_option("--frames", args->frames, "Frames of the synthetic room")->capture_default_str();
+  sorf->add_option("--outliers", args->outlier_rate, "Sparse + cluster outlier share")
+      ->capture_default_str();
+  sorf->add_option("--out", args->out, "Write the figures as JSON to this file");
+  args->sorf = sorf;
   for (const char* name : {"mapping", "tracking"}) {
     CLI::App* stub = bench->add_subcommand(name, std::string("[not implemented yet] ") + name);
     stub->allow_extras();
@@ -43,7 +54,59 @@ double Percentile(std::vector<double> v, double p) {
 
 }  // namespace
 
+int RunSorfBench(const BenchArgs& args) {
+  const synth::Scene scene = synth::BuildRoom(1);
+  const Camera camera{525, 525, 319.5, 239.5, 640, 480};
+  const Trajectory traj = synth::MakeTrajectory(synth::SceneKind::kRoom,
+                                                synth::TrajectoryKind::kOrbit, args.frames, 30.0);
+  mapping::Sorf sorf(mapping::SorfOptions{});
+  std::mt19937_64 rng(3);
+  synth::OutlierOptions outliers;
+  outliers.rate = args.outlier_rate;
+  outliers.flying_pixel_probability = 0.0;
+  std::vector<double> ms;
+  std::size_t inliers = 0, lost = 0, outlier_count = 0, removed = 0;
+  for (std::size_t i = 0; i < traj.size(); ++i) {
+    cv::Mat depth = synth::Render(scene, camera, traj[i].T_w_c).depth;
+    const cv::Mat labels = synth::InjectOutliers(outliers, &rng, &depth);
+    cv::Mat filtered = depth.clone();
+    const auto start = std::chrono::steady_clock::now();
+    sorf.FilterDepth(&filtered, camera, traj[i].T_w_c);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                     .count());
+    for (int v = 0; v < depth.rows; ++v) {
+      for (int u = 0; u < depth.cols; ++u) {
+        if (!std::isfinite(depth.at<float>(v, u))) continue;
+        const bool gone = !std::isfinite(filtered.at<float>(v, u));
+        if (labels.at<std::uint8_t>(v, u) == synth::kInlier) {
+          ++inliers;
+          lost += gone;
+        } else {
+          ++outlier_count;
+          removed += gone;
+        }
+      }
+    }
+  }
+  const double median = Percentile(ms, 50);
+  const double recall = outlier_count ? double(removed) / outlier_count : 0.0;
+  const double loss = inliers ? double(lost) / inliers : 0.0;
+  std::printf(
+      "bench sorf: 640x480, %zu frames, one thread: median %.2f ms, p95 %.2f ms; outlier "
+      "recall %.4f, inlier loss %.5f (%.1f %% outliers)\n",
+      ms.size(), median, Percentile(ms, 95), recall, loss, 100.0 * args.outlier_rate);
+  if (!args.out.empty()) {
+    WriteJson(args.out, {{"frames", ms.size()},
+                         {"median_ms", median},
+                         {"p95_ms", Percentile(ms, 95)},
+                         {"outlier_recall", recall},
+                         {"inlier_loss", loss}});
+  }
+  return kExitOk;
+}
+
 int RunBench(const BenchArgs& args) {
+  if (args.sorf->parsed()) return RunSorfBench(args);
   for (CLI::App* stub : args.stubs) {
     if (stub->parsed()) {
       std::fprintf(stderr, "dualgrid bench %s: not implemented yet (issues 4, 5)\n",

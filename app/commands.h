@@ -71,9 +71,11 @@ int RunEval(const EvalArgs& args);
 
 struct BenchArgs {
   CLI::App* render = nullptr;  ///< set by AddBenchCommand
+  CLI::App* sorf = nullptr;
   std::vector<CLI::App*> stubs;
   std::string scene = "room";
   int frames = 30;
+  double outlier_rate = 0.02;
   std::string out;
 };
 

@@ -19,6 +19,12 @@ std::int64_t Pack(std::int64_t x, std::int64_t y, std::int64_t z) {
          (((z + kOffset) & kMask) << (2 * kBits));
 }
 
+// floor() without a libm call (the default x86-64 target has no SSE4.1 round instruction).
+inline std::int64_t FastFloor(double x) {
+  const auto i = static_cast<std::int64_t>(x);
+  return i - (x < static_cast<double>(i));
+}
+
 std::uint64_t Hash(std::int64_t key) {
   std::uint64_t h = static_cast<std::uint64_t>(key);
   h ^= h >> 33;
@@ -53,7 +59,8 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
   // Pass 1: count points per cube. Neighbouring pixels mostly share a cube, so the last cube is
   // remembered; the open-addressing table grows to stay at most half full.
   point_key_.resize(n);
-  std::size_t size = 4096;
+  // Start at the previous frame's table size: consecutive frames see similar numbers of cubes.
+  std::size_t size = std::max<std::size_t>(4096, table_.size());
   table_.assign(size, Cell{kEmpty, 0, 0.0f, 0, 0});
   std::size_t used = 0;
   std::size_t mask = size - 1;
@@ -76,10 +83,9 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
   std::int64_t last_key = kEmpty;
   std::size_t last_slot = 0;
   for (std::size_t p = 0; p < n; ++p) {
-    const auto x = static_cast<std::int64_t>(std::floor(points[p].x() * inv_c));
-    const auto y = static_cast<std::int64_t>(std::floor(points[p].y() * inv_c));
-    const auto z = static_cast<std::int64_t>(std::floor(points[p].z() * inv_c));
-    const std::int64_t key = Pack(x, y, z);
+    const std::int64_t key =
+        Pack(FastFloor(points[p].x() * inv_c), FastFloor(points[p].y() * inv_c),
+             FastFloor(points[p].z() * inv_c));
     point_key_[p] = key;
     if (key != last_key) {
       last_slot = slot_of(key);
@@ -128,40 +134,50 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
     }
     if (active >= options_.min_active_neighbours) cell.state = 3;
   }
-  // Pass 4: drop 26-connected components of kept cubes that hold few points.
+  // Pass 4: drop 26-connected groups of kept cubes that hold few points.
   auto unpack = [](std::int64_t k) {
     return Eigen::Matrix<std::int64_t, 3, 1>((k & kMask) - kOffset,
                                              ((k >> kBits) & kMask) - kOffset,
                                              ((k >> (2 * kBits)) & kMask) - kOffset);
   };
   if (options_.min_component_points > 0) {
-    const std::uint32_t unvisited = 0, kept = 1;
+    // A cube holding min_component_points itself is in a big enough group: no search. From every
+    // other kept cube, search its group until it holds enough points or meets a cube already
+    // known to be in a big group; a group searched to the end without either is dropped whole.
+    constexpr std::uint32_t kUndecided = 0, kBig = 1, kSmall = 2;
+    auto kept = [](const Cell& c) { return c.state == 2 || c.state == 3; };
+    for (Cell& c : table_) {
+      c.component = kept(c) && c.count >= options_.min_component_points ? kBig : kUndecided;
+    }
     for (std::size_t i = 0; i < table_.size(); ++i) {
       Cell& seed = table_[i];
-      if ((seed.state != 2 && seed.state != 3) || seed.component != unvisited) continue;
-      members_.clear();
-      stack_.assign(1, static_cast<std::uint32_t>(i));
-      seed.component = kept;
-      while (!stack_.empty()) {
-        const std::uint32_t c = stack_.back();
-        stack_.pop_back();
-        members_.push_back(c);
-        const auto q = unpack(table_[c].key);
-        for (int dz = -1; dz <= 1; ++dz) {
-          for (int dy = -1; dy <= 1; ++dy) {
-            for (int dx = -1; dx <= 1; ++dx) {
+      if (!kept(seed) || seed.component != kUndecided) continue;
+      members_.assign(1, static_cast<std::uint32_t>(i));
+      seed.component = kSmall;  // provisional: marks "visited" during the search
+      long points_in_group = seed.count;
+      bool big = false;
+      for (std::size_t m = 0; m < members_.size() && !big; ++m) {
+        const auto q = unpack(table_[members_[m]].key);
+        for (int dz = -1; dz <= 1 && !big; ++dz) {
+          for (int dy = -1; dy <= 1 && !big; ++dy) {
+            for (int dx = -1; dx <= 1 && !big; ++dx) {
               Cell* nb = find(Pack(q.x() + dx, q.y() + dy, q.z() + dz));
-              if (!nb || (nb->state != 2 && nb->state != 3) || nb->component != unvisited) continue;
-              nb->component = kept;
-              stack_.push_back(static_cast<std::uint32_t>(nb - table_.data()));
+              if (!nb || !kept(*nb) || nb == &table_[members_[m]]) continue;
+              if (nb->component == kBig) {
+                big = true;
+              } else if (nb->component == kUndecided) {
+                nb->component = kSmall;
+                members_.push_back(static_cast<std::uint32_t>(nb - table_.data()));
+                points_in_group += nb->count;
+                big = points_in_group >= options_.min_component_points;
+              }
             }
           }
         }
       }
-      long points_in_component = 0;
-      for (std::uint32_t c : members_) points_in_component += table_[c].count;
-      if (points_in_component < options_.min_component_points) {
-        for (std::uint32_t c : members_) table_[c].state = 4;
+      for (std::uint32_t c : members_) {
+        table_[c].component = big ? kBig : kSmall;
+        if (!big) table_[c].state = 4;
       }
     }
   }

@@ -70,7 +70,7 @@ class Sorf {
   std::vector<Eigen::Vector3f> points_;
   std::vector<float> depths_;
   std::vector<int> pixels_;
-  std::vector<std::uint32_t> stack_, members_;
+  std::vector<std::uint32_t> members_;
 };
 
 }  // namespace dg::mapping

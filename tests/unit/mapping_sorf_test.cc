@@ -2,7 +2,6 @@
 
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <random>
 
 #include "io/synth/noise.h"
@@ -79,7 +78,6 @@ TEST(Sorf, SyntheticRoomOutliersRecallAndInlierLoss) {
   outliers.flying_pixel_probability = 0.0;  // flying pixels lie next to surfaces: see docs
   std::size_t inliers = 0, inliers_lost = 0, outlier_count = 0, outliers_removed = 0;
   std::size_t survivors[2][3] = {{0, 0, 0}, {0, 0, 0}};
-  std::vector<double> filter_ms;
   Sorf sorf(SorfOptions{});
   for (std::size_t f = 0; f < traj.size(); f += 2) {
     const synth::RenderedView view = synth::Render(scene, cam, traj[f].T_w_c);
@@ -97,10 +95,7 @@ TEST(Sorf, SyntheticRoomOutliersRecallAndInlierLoss) {
         label.push_back(labels.at<std::uint8_t>(v, u));
       }
     }
-    const auto t0 = std::chrono::steady_clock::now();
     const SorfResult r = sorf.Filter(points, z, cam.fx);
-    filter_ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     std::vector<float> truth;
     for (int v = 0; v < cam.height; ++v) {
       for (int u = 0; u < cam.width; ++u) {
@@ -129,8 +124,6 @@ TEST(Sorf, SyntheticRoomOutliersRecallAndInlierLoss) {
       "survivors sparse <0.1 %zu <0.3 %zu far %zu; cluster <0.1 %zu <0.3 %zu far %zu of %zu\n",
       survivors[0][0], survivors[0][1], survivors[0][2], survivors[1][0], survivors[1][1],
       survivors[1][2], outlier_count);
-  std::printf("SORF time per 640x480 frame (one thread, Release): %.2f ms (first of %zu)\n",
-              filter_ms.front(), filter_ms.size());
   std::printf(
       "SORF on the synthetic room (sparse + cluster outliers, 2 %%): recall %.4f, inlier loss "
       "%.5f\n",
