@@ -25,7 +25,7 @@ namespace dg::cli {
 std::vector<ConfigKey> FuseConfigSchema() {
   using T = ConfigType;
   return {
-      {"integrator", T::kString, "weighted", "weighted | rls (rfusion: not built yet)"},
+      {"integrator", T::kString, "weighted", "weighted | rls | rfusion (ALGORITHMS.md §3-§5)"},
       {"voxel_size_m", T::kDouble, "0.02", "voxel edge, metres"},
       {"truncation_m", T::kDouble, "0", "truncation distance mu, metres; 0 = 4 voxels"},
       {"truncation", T::kString, "linear", "linear | logistic (ALGORITHMS.md §2)"},
@@ -41,6 +41,12 @@ std::vector<ConfigKey> FuseConfigSchema() {
       {"max_depth_m", T::kDouble, "10", "depths above are ignored, metres"},
       {"rls.forgetting", T::kDouble, "1", "RLS alpha in (0, 1]; 1 = no forgetting (§4)"},
       {"rls.min_gain", T::kDouble, "0", "RLS gain floor K_min in [0, 1)"},
+      {"rfusion.lambda0", T::kDouble, "1", "RFusion regularisation weight lambda0 (§5)"},
+      {"rfusion.reference_weight", T::kDouble, "2",
+       "RFusion w_ref of lambda = lambda0 w_ref / (w_ref + W)"},
+      {"rfusion.iterations", T::kInt, "4", "RFusion Gauss-Seidel sweeps per frame"},
+      {"rfusion.clamp_epsilon", T::kDouble, "0.001",
+       "RFusion: |D| >= 1 - eps counts as clamped (band)"},
       {"filter", T::kString, "none", "depth filter before fusion: none | sorf (§6)"},
       {"sorf.cube_size_m", T::kDouble, "0.08", "SORF cube edge, metres"},
       {"sorf.active_fraction", T::kDouble, "0.07",
@@ -66,7 +72,8 @@ void AddFuseCommand(CLI::App* app, FuseArgs* args) {
                 "Print every config key with its default and meaning (YAML), then exit");
   sub->add_option("--config", args->config, "YAML config (docs/configuration.md)");
   sub->add_option("--set", args->sets, "Override a config key: key=value (repeatable)");
-  sub->add_option("--integrator", args->integrator, "weighted | rls (same as --set integrator=)");
+  sub->add_option("--integrator", args->integrator,
+                  "weighted | rls | rfusion (same as --set integrator=)");
   sub->add_option("--voxel-size", args->voxel_size, "Voxel edge, m (same as --set voxel_size_m=)");
   sub->add_option("--format", args->format, "Dataset layout (default: detect)");
   sub->add_option("--camera-preset", args->camera_preset, "Intrinsics preset for TUM/ICL");
@@ -99,6 +106,10 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   o.max_depth_m = c.GetDouble("max_depth_m");
   o.rls_forgetting = c.GetDouble("rls.forgetting");
   o.rls_min_gain = c.GetDouble("rls.min_gain");
+  o.rfusion_lambda0 = c.GetDouble("rfusion.lambda0");
+  o.rfusion_reference_weight = c.GetDouble("rfusion.reference_weight");
+  o.rfusion_iterations = c.GetInt("rfusion.iterations");
+  o.rfusion_clamp_epsilon = c.GetDouble("rfusion.clamp_epsilon");
   return o;
 }
 

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "core/error.h"
+#include "mapping/rfusion_integrator.h"
 #include "mapping/rls_integrator.h"
 #include "mapping/weighted_integrator.h"
 
@@ -59,6 +60,17 @@ void IntegratorOptions::Check() const {
   }
   if (!std::isfinite(rls_reset_weight) || rls_reset_weight < 0.0) {
     Fail("rls_reset_weight", "finite and >= 0", rls_reset_weight);
+  }
+  if (!std::isfinite(rfusion_lambda0) || rfusion_lambda0 < 0.0) {
+    Fail("rfusion_lambda0", "finite and >= 0", rfusion_lambda0);
+  }
+  positive("rfusion_reference_weight", rfusion_reference_weight, "(units of W)");
+  if (rfusion_iterations < 1) {
+    Fail("rfusion_iterations", ">= 1", static_cast<double>(rfusion_iterations));
+  }
+  if (!std::isfinite(rfusion_clamp_epsilon) || rfusion_clamp_epsilon < 0.0 ||
+      rfusion_clamp_epsilon >= 1.0) {
+    Fail("rfusion_clamp_epsilon", "in [0, 1)", rfusion_clamp_epsilon);
   }
 }
 
@@ -116,6 +128,10 @@ std::string DescribeOptions(const IntegratorOptions& o) {
   add("rls_forgetting", Num(o.rls_forgetting));
   add("rls_min_gain", Num(o.rls_min_gain));
   add("rls_reset_weight", Num(o.rls_reset_weight));
+  add("rfusion_lambda0", Num(o.rfusion_lambda0));
+  add("rfusion_reference_weight", Num(o.rfusion_reference_weight));
+  add("rfusion_iterations", std::to_string(o.rfusion_iterations));
+  add("rfusion_clamp_epsilon", Num(o.rfusion_clamp_epsilon));
   return s;
 }
 
@@ -150,8 +166,9 @@ std::unique_ptr<Integrator> MakeIntegrator(const std::string& name,
                                            const IntegratorOptions& options) {
   if (name == "weighted") return std::make_unique<WeightedIntegrator>(options);
   if (name == "rls") return std::make_unique<RlsIntegrator>(options);
+  if (name == "rfusion") return std::make_unique<RFusionIntegrator>(options);
   throw InputError(ErrorContext{"", 0, "integrator"},
-                   "unknown integrator '" + name + "', expected one of: weighted, rls");
+                   "unknown integrator '" + name + "', expected one of: weighted, rls, rfusion");
 }
 
 }  // namespace dg::mapping

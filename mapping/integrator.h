@@ -57,6 +57,21 @@ struct IntegratorOptions {
   double rls_min_gain = 0.0;      ///< K_min in [0, 1): K <- max(K, K_min)
   double rls_reset_weight = 1.0;  ///< RlsIntegrator::ResetGain caps W = 1/P at this (>= 0)
 
+  // --- rfusion (ALGORITHMS.md §5; docs/mapping.md "RFusion") ---
+  /// lambda0 (>= 0): weight of the squared second differences of a voxel without prior, in the
+  /// units of the measurement weight w (a term of lambda 1 counts like one measurement of
+  /// weight 1); 0 = no regularisation (then rfusion equals weighted).
+  double rfusion_lambda0 = 1.0;
+  /// w_ref (> 0), units of W: lambda_v = lambda0 w_ref / (w_ref + W_v) fades as the voxel's
+  /// accumulated weight W_v grows (half of lambda0 at W_v = w_ref).
+  double rfusion_reference_weight = 2.0;
+  /// Gauss-Seidel sweeps over the frame's band voxels per frame (>= 1), warm started from the
+  /// weighted result.
+  int rfusion_iterations = 4;
+  /// Band restriction: a voxel is clamped when |D| >= 1 - eps (measurement or prior, or grid
+  /// value outside the frame); difference terms touching a clamped voxel are dropped; in [0, 1).
+  double rfusion_clamp_epsilon = 1e-3;
+
   /// Throws InputError naming the offending key (the field name).
   void Check() const;
 };
@@ -84,7 +99,7 @@ class Integrator {
   Integrator(const Integrator&) = delete;
   Integrator& operator=(const Integrator&) = delete;
 
-  /// The factory name ("weighted", "rls").
+  /// The factory name ("weighted", "rls", "rfusion").
   virtual std::string Name() const = 0;
   const IntegratorOptions& options() const { return options_; }
 
@@ -102,8 +117,8 @@ class Integrator {
   IntegratorOptions options_;
 };
 
-/// "weighted" (Curless-Levoy, §3) or "rls" (§4). Calls options.Check(). Throws InputError with
-/// key 'integrator' for any other name.
+/// "weighted" (Curless-Levoy, §3), "rls" (§4) or "rfusion" (§5). Calls options.Check(). Throws
+/// InputError with key 'integrator' for any other name.
 std::unique_ptr<Integrator> MakeIntegrator(const std::string& name,
                                            const IntegratorOptions& options);
 

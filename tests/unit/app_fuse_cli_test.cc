@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <utility>
+#include <vector>
 
 #include "tests/support/test_support.h"
 
@@ -70,25 +72,31 @@ TEST_F(FuseCli, SyntheticRoomMeshIsAccurateAndTheReportComplete) {
   EXPECT_LT(s["accuracy"]["p90_m"].get<double>(), 0.01);
 }
 
-TEST_F(FuseCli, RlsWithoutForgettingGivesTheWeightedMesh) {
+TEST_F(FuseCli, RlsAndUnregularisedRFusionGiveTheWeightedMesh) {
   std::string out;
-  for (const char* name : {"weighted", "rls"}) {
+  const std::vector<std::pair<std::string, std::string>> runs = {
+      {"weighted", ""}, {"rls", ""}, {"rfusion", " --set rfusion.lambda0=0"}, {"rfusion", ""}};
+  for (std::size_t i = 0; i < runs.size(); ++i) {
     ASSERT_EQ(RunCommand(Dualgrid() + " fuse --data " + *dir_ / "room" +
-                             " --set max_frames=6 --integrator " + name + " --out " + *dir_ / name,
+                             " --set max_frames=6 --integrator " + runs[i].first + runs[i].second +
+                             " --out " + *dir_ / std::to_string(i),
                          &out),
               0)
         << out;
   }
-  const nlohmann::json w = Json(*dir_ / "weighted/report.json");
-  const nlohmann::json l = Json(*dir_ / "rls/report.json");
-  EXPECT_EQ(w["voxels"], l["voxels"]);
-  EXPECT_EQ(w["mesh"]["triangles"], l["mesh"]["triangles"]);
+  const nlohmann::json w = Json(*dir_ / "0/report.json");
+  for (const char* run : {"1", "2"}) {
+    const nlohmann::json r = Json(*dir_ / (std::string(run) + "/report.json"));
+    EXPECT_EQ(w["voxels"], r["voxels"]) << run;
+    EXPECT_EQ(w["mesh"]["triangles"], r["mesh"]["triangles"]) << run;
+  }
+  EXPECT_EQ(Json(*dir_ / "3/report.json")["integrator"], "rfusion");
 }
 
 TEST_F(FuseCli, BadInputIsOneLine) {
   std::string out;
   EXPECT_EQ(RunCommand(Dualgrid() + " fuse --data " + *dir_ / "room" +
-                           " --integrator rfusion --out " + *dir_ / "x",
+                           " --integrator kinfu --out " + *dir_ / "x",
                        &out),
             2);
   EXPECT_THAT(out, HasSubstr("integrator"));

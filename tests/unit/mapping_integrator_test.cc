@@ -50,12 +50,13 @@ float Weight(const TsdfGrid& grid, int k) {
   return v ? v->weight : NAN;
 }
 
-TEST(Integrator, FactoryKnowsWeightedAndRlsOnly) {
+TEST(Integrator, FactoryKnowsWeightedRlsAndRFusionOnly) {
   EXPECT_EQ(MakeIntegrator("weighted", {})->Name(), "weighted");
   EXPECT_EQ(MakeIntegrator("rls", {})->Name(), "rls");
-  const std::string message = InputErrorMessage([] { MakeIntegrator("rfusion", {}); });
+  EXPECT_EQ(MakeIntegrator("rfusion", {})->Name(), "rfusion");
+  const std::string message = InputErrorMessage([] { MakeIntegrator("kinfu", {}); });
   EXPECT_THAT(message, HasSubstr("key 'integrator'"));
-  EXPECT_THAT(message, HasSubstr("'rfusion'"));
+  EXPECT_THAT(message, HasSubstr("'kinfu'"));
 }
 
 TEST(IntegratorOptions, CheckNamesTheKey) {

@@ -1,0 +1,59 @@
+#pragma once
+// RFusion: regularised recursive fusion (ALGORITHMS.md §5, thesis §5.2 and Appendix A.1;
+// docs/mapping.md "RFusion").
+//
+// For one frame let S be the voxels the frame updates (those that get a measurement (y, w) from
+// the projective scheme, §2). The update solves
+//   min_x  sum_{v in S} W_v (x_v - xbar_v)^2 + w_v (x_v - y_v)^2
+//        + sum_{v in S} lambda_v sum_{a in {x,y,z}} (x_{v-e_a} - 2 x_v + x_{v+e_a})^2,
+// prior xbar = D and W from the grid, lambda_v = lambda0 w_ref / (w_ref + W_v). Neighbours
+// outside S are constants (their grid values). A difference term is dropped when one of its three
+// voxels is unobserved or clamped (band restriction: |y| or, with W > 0, |xbar| >= 1 - eps inside
+// S; |D| >= 1 - eps outside S). Then W <- min(W + w, W_max).
+//
+// Solver: the frame's blocks are swept rfusion_iterations times with Gauss-Seidel, warm started
+// from the weighted result (W xbar + w y) / (W + w). The stencil reaches two voxels into the
+// face-adjacent blocks, so blocks of equal parity (bx + by + bz even / odd) never share an unknown
+// or a term: each sweep updates the even blocks in parallel (TBB), then the odd ones, which is an
+// exact, deterministic Gauss-Seidel sweep over all of S. Only voxels touched by a kept difference
+// term are iterated; the others keep the weighted result. IntegrateExact solves the same system
+// with a sparse LDLT factorisation (Eigen), the reference for tests and tiny grids.
+// With rfusion_lambda0 = 0 the update is §3 / §4 (alpha = 1) to float rounding.
+
+#include <cstddef>
+#include <string>
+
+#include "mapping/integrator.h"
+
+namespace dg::mapping {
+
+/// Figures of one frame's solve (tests, benchmarks, the report).
+struct RFusionStats {
+  std::size_t unknowns = 0;       ///< |S|: voxels updated by the frame
+  std::size_t band_unknowns = 0;  ///< voxels of S touched by a kept difference term
+  std::size_t terms = 0;          ///< kept difference terms (centre, axis)
+};
+
+class RFusionIntegrator : public Integrator {
+ public:
+  /// Calls options.Check().
+  explicit RFusionIntegrator(const IntegratorOptions& options);
+  std::string Name() const override { return "rfusion"; }
+  /// Per-block Gauss-Seidel solve (rfusion_iterations sweeps), see the file comment.
+  void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c, TsdfGrid* grid,
+                 const cv::Mat& color = {}) override;
+  /// Integrate, reporting the solve's figures in `stats` (may be null).
+  void IntegrateWithStats(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
+                          TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats) const;
+  /// The same frame update with the exact minimiser (one sparse LDLT over all of S, double
+  /// precision). Memory and time grow quickly with |S|: tests and tiny grids only.
+  void IntegrateExact(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
+                      TsdfGrid* grid, const cv::Mat& color = {},
+                      RFusionStats* stats = nullptr) const;
+
+ private:
+  void Run(bool exact, const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
+           TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats) const;
+};
+
+}  // namespace dg::mapping
