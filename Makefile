@@ -14,6 +14,9 @@ JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 CTEST_ARGS ?=
 
+# ccache: rewrite absolute paths under the checkout, so fresh clones (CI) hit the cache.
+export CCACHE_BASEDIR := $(CURDIR)
+
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null || find core io tracking mapping optimization eval app bench tests -name '*.cc' -o -name '*.h')
 
 .PHONY: all deps configure build test demo format clean
