@@ -34,10 +34,14 @@ bool ParseNumber(const std::string& v, double* out) {
 
 const char* TypeName(ConfigType t) {
   switch (t) {
-    case ConfigType::kString: return "a string";
-    case ConfigType::kDouble: return "a number";
-    case ConfigType::kInt: return "an integer";
-    case ConfigType::kBool: return "true or false";
+    case ConfigType::kString:
+      return "a string";
+    case ConfigType::kDouble:
+      return "a number";
+    case ConfigType::kInt:
+      return "an integer";
+    case ConfigType::kBool:
+      return "true or false";
   }
   return "?";
 }
@@ -67,10 +71,17 @@ void Config::Assign(const std::string& key, const std::string& value, const std:
   bool flag = false;
   bool ok = true;
   switch (k.type) {
-    case ConfigType::kString: break;
-    case ConfigType::kDouble: ok = ParseNumber(value, &number); break;
-    case ConfigType::kInt: ok = ParseNumber(value, &number) && number == std::floor(number); break;
-    case ConfigType::kBool: ok = ParseBool(value, &flag); break;
+    case ConfigType::kString:
+      break;
+    case ConfigType::kDouble:
+      ok = ParseNumber(value, &number);
+      break;
+    case ConfigType::kInt:
+      ok = ParseNumber(value, &number) && number == std::floor(number);
+      break;
+    case ConfigType::kBool:
+      ok = ParseBool(value, &flag);
+      break;
   }
   if (!ok) {
     throw InputError(ErrorContext{file, line, key},
@@ -92,7 +103,7 @@ void Config::LoadFile(const std::string& path) {
   if (root.IsNull()) return;  // an empty file is a valid config with defaults
   if (!root.IsMap()) throw InputError(path, 1, "a config must be a YAML mapping of keys");
   std::function<void(const YAML::Node&, const std::string&)> walk = [&](const YAML::Node& node,
-                                                                       const std::string& prefix) {
+                                                                        const std::string& prefix) {
     for (const auto& kv : node) {
       const std::string key = prefix + kv.first.as<std::string>();
       const int line = kv.first.Mark().line + 1;
@@ -119,7 +130,9 @@ void Config::Set(const std::string& assignment) {
 
 std::string Config::GetString(const std::string& key) const { return values_.at(key); }
 
-double Config::GetDouble(const std::string& key) const { return std::strtod(values_.at(key).c_str(), nullptr); }
+double Config::GetDouble(const std::string& key) const {
+  return std::strtod(values_.at(key).c_str(), nullptr);
+}
 
 int Config::GetInt(const std::string& key) const { return static_cast<int>(GetDouble(key)); }
 

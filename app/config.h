@@ -14,7 +14,7 @@ namespace dg::cli {
 enum class ConfigType { kString, kDouble, kInt, kBool };
 
 struct ConfigKey {
-  std::string name;           ///< dotted key
+  std::string name;  ///< dotted key
   ConfigType type;
   std::string default_value;  ///< as it would be written in YAML
   std::string doc;            ///< one line, with the unit

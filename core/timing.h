@@ -36,9 +36,9 @@ class ScopedTimer {
   ScopedTimer(StageTimes* times, std::string stage)
       : times_(times), stage_(std::move(stage)), start_(std::chrono::steady_clock::now()) {}
   ~ScopedTimer() {
-    times_->Add(stage_, std::chrono::duration<double, std::milli>(
-                            std::chrono::steady_clock::now() - start_)
-                            .count());
+    times_->Add(stage_,
+                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start_)
+                    .count());
   }
   ScopedTimer(const ScopedTimer&) = delete;
   ScopedTimer& operator=(const ScopedTimer&) = delete;
