@@ -336,6 +336,14 @@ std::vector<std::string> ListFiles(const std::string& dir,
   return paths;
 }
 
+void ReadColorOfDepthFrame(const std::string& color_path, const std::string& depth_path,
+                           const Camera& camera, bool load_color, const std::string& what,
+                           Frame* frame) {
+  ReadGrayAndColor(color_path, &frame->gray, load_color ? &frame->color : nullptr);
+  RequireImageSize(frame->gray, camera.width, camera.height, color_path, what,
+                   "size of the depth image " + depth_path);
+}
+
 Frame CloneFrame(const Frame& frame) {
   Frame copy = frame;
   copy.gray = frame.gray.clone();

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/camera.h"
 #include "core/frame.h"
 
 namespace dg {
@@ -18,6 +19,13 @@ cv::Mat ReadImageUnchanged(const std::string& path);
 /// An 8-bit image as grey (CV_8UC1) and, when the file has colour and `color` is non-null, as BGR
 /// (CV_8UC3). Grey files leave `*color` empty. Throws InputError(path) for a 16-bit or float file.
 void ReadGrayAndColor(const std::string& path, cv::Mat* gray, cv::Mat* color);
+
+/// The colour image of an RGB-D frame: reads `color_path` into frame->gray (and frame->color when
+/// `load_color`) and throws InputError(color_path) unless it has the camera's size, naming
+/// `depth_path` as the image it must match. `what` names the image in the message ("rgb image").
+void ReadColorOfDepthFrame(const std::string& color_path, const std::string& depth_path,
+                           const Camera& camera, bool load_color, const std::string& what,
+                           Frame* frame);
 
 /// "8-bit unsigned, 1 channel" etc., for error messages.
 std::string DescribeMatType(int type);

@@ -376,9 +376,7 @@ Frame PosedDepthReader::Decode(std::size_t index) const {
   frame.depth = DecodeDepth(raw, manifest_.depth, depth_path);
   if (!color_paths_.empty()) {
     const std::string& color_path = color_paths_[index];
-    ReadGrayAndColor(color_path, &frame.gray, options_.load_color ? &frame.color : nullptr);
-    RequireImageSize(frame.gray, c.width, c.height, color_path, "colour image",
-                     "size of the depth image " + depth_path);
+    ReadColorOfDepthFrame(color_path, depth_path, c, options_.load_color, "colour image", &frame);
   }
   return frame;
 }

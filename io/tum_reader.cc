@@ -294,9 +294,8 @@ Frame TumReader::Decode(std::size_t index) const {
   const Camera& c = info_.camera;
   RequireImageSize(frame.depth, c.width, c.height, item.depth_path, "depth image",
                    "intrinsics from " + info_.intrinsics_source);
-  ReadGrayAndColor(item.rgb_path, &frame.gray, options_.load_color ? &frame.color : nullptr);
-  RequireImageSize(frame.gray, c.width, c.height, item.rgb_path, "rgb image",
-                   "size of the depth image " + item.depth_path);
+  ReadColorOfDepthFrame(item.rgb_path, item.depth_path, c, options_.load_color, "rgb image",
+                        &frame);
   if (poses_) frame.T_w_c = (*poses_)[index].T_w_c;
   return frame;
 }
