@@ -16,7 +16,9 @@
 #include "io/synth/renderer.h"
 #include "io/synth/scene.h"
 #include "io/synth/trajectories.h"
+#include "mapping/integrator.h"
 #include "mapping/sorf.h"
+#include "mapping/tsdf_grid.h"
 
 namespace dg::cli {
 
@@ -37,6 +39,15 @@ void AddBenchCommand(CLI::App* app, BenchArgs* args) {
       ->capture_default_str();
   sorf->add_option("--out", args->out, "Write the figures as JSON to this file");
   args->sorf = sorf;
+  CLI::App* integrate = bench->add_subcommand(
+      "integrate", "Integration time per 640x480 frame: weighted, rls, rfusion on the same frames");
+  integrate->add_option("--frames", args->frames, "Frames of the synthetic room")
+      ->capture_default_str();
+  integrate->add_option("--voxel-size", args->voxel_size_m, "Voxel edge, m")->capture_default_str();
+  integrate->add_option("--noise", args->noise_sigma_m, "Gaussian depth noise sigma, m")
+      ->capture_default_str();
+  integrate->add_option("--out", args->out, "Write the figures as JSON to this file");
+  args->integrate = integrate;
   for (const char* name : {"mapping", "tracking"}) {
     CLI::App* stub = bench->add_subcommand(name, std::string("[not implemented yet] ") + name);
     stub->allow_extras();
@@ -105,8 +116,57 @@ int RunSorfBench(const BenchArgs& args) {
   return kExitOk;
 }
 
+// Each integrator fuses the same frames twice into a fresh grid: the first pass allocates the
+// blocks, the second revisits them (the steady state of a live map).
+int RunIntegrateBench(const BenchArgs& args) {
+  const synth::Scene scene = synth::BuildRoom(1);
+  const Camera camera{525, 525, 319.5, 239.5, 640, 480};
+  const Trajectory traj = synth::MakeTrajectory(synth::SceneKind::kRoom,
+                                                synth::TrajectoryKind::kOrbit, args.frames, 30.0);
+  std::vector<cv::Mat> depth;
+  std::mt19937_64 rng(5);
+  synth::DepthNoiseOptions noise;
+  noise.model = args.noise_sigma_m > 0 ? synth::DepthNoise::kGaussian : synth::DepthNoise::kNone;
+  noise.gaussian_sigma_m = args.noise_sigma_m;
+  for (std::size_t i = 0; i < traj.size(); ++i) {
+    synth::RenderedView view = synth::Render(scene, camera, traj[i].T_w_c);
+    synth::ApplyDepthNoise(noise, camera, view.cos_incidence, &rng, &view.depth);
+    depth.push_back(view.depth);
+  }
+  nlohmann::json j;
+  double weighted_revisit = 0.0;
+  for (const char* name : {"weighted", "rls", "rfusion"}) {
+    mapping::TsdfGridOptions grid_options;
+    grid_options.voxel_size_m = args.voxel_size_m;
+    grid_options.truncation_m = 4.0 * args.voxel_size_m;
+    mapping::TsdfGrid grid(grid_options);
+    const auto integrator = mapping::MakeIntegrator(name, {});
+    double pass_ms[2] = {0.0, 0.0};
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<double> ms;
+      for (std::size_t i = 0; i < depth.size(); ++i) {
+        const auto start = std::chrono::steady_clock::now();
+        integrator->Integrate(depth[i], camera, traj[i].T_w_c, &grid);
+        ms.push_back(
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count());
+      }
+      pass_ms[pass] = Percentile(ms, 50);
+    }
+    if (std::string(name) == "weighted") weighted_revisit = pass_ms[1];
+    std::printf(
+        "bench integrate: %-8s 640x480 @ %.3f m: median %.1f ms allocating, %.1f ms "
+        "revisiting (%.2fx weighted)\n",
+        name, args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit);
+    j[name] = {{"allocating_median_ms", pass_ms[0]}, {"revisit_median_ms", pass_ms[1]}};
+  }
+  if (!args.out.empty()) WriteJson(args.out, j);
+  return kExitOk;
+}
+
 int RunBench(const BenchArgs& args) {
   if (args.sorf->parsed()) return RunSorfBench(args);
+  if (args.integrate->parsed()) return RunIntegrateBench(args);
   for (CLI::App* stub : args.stubs) {
     if (stub->parsed()) {
       std::fprintf(stderr, "dualgrid bench %s: not implemented yet (issues 4, 5)\n",

@@ -72,10 +72,13 @@ int RunEval(const EvalArgs& args);
 struct BenchArgs {
   CLI::App* render = nullptr;  ///< set by AddBenchCommand
   CLI::App* sorf = nullptr;
+  CLI::App* integrate = nullptr;
   std::vector<CLI::App*> stubs;
   std::string scene = "room";
   int frames = 30;
   double outlier_rate = 0.02;
+  double voxel_size_m = 0.01;
+  double noise_sigma_m = 0.01;
   std::string out;
 };
 

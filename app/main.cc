@@ -80,6 +80,7 @@ int main(int argc, char** argv) {
     if (fuse_args.command->parsed()) return dg::cli::RunFuse(fuse_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_args.render->parsed() || bench_args.sorf->parsed() ||
+        bench_args.integrate->parsed() ||
         std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
                     [](CLI::App* s) { return s->parsed(); })) {
       return dg::cli::RunBench(bench_args);

@@ -3,7 +3,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 
 #include "mapping/integrator.h"
@@ -384,34 +383,6 @@ TEST(Integrator, IgnoresDepthOutsideTheRange) {
   depth.setTo(0.0f);  // zero = invalid too
   MakeIntegrator("weighted", {})->Integrate(depth, test::SmallCamera(), Pose::Identity(), &grid);
   EXPECT_EQ(grid.ActiveVoxelCount(), 0u);
-}
-
-TEST(IntegratorSpeed, Room640x480AtOneCentimetre) {
-  // Rough throughput of the weighted integrator (the figure reported in docs/mapping.md). Four
-  // distinct views, fused twice: the first pass allocates, the second updates existing blocks.
-  const test::RoomFrames room = test::RenderRoom(Camera{525, 525, 319.5, 239.5, 640, 480}, 4);
-  TsdfGridOptions go;
-  go.voxel_size_m = 0.01;
-  go.truncation_m = 0.04;
-  TsdfGrid grid(go);
-  auto integrator = MakeIntegrator("weighted", {});
-  double ms[2] = {0, 0};
-  for (int pass = 0; pass < 2; ++pass) {
-    const auto t0 = std::chrono::steady_clock::now();
-    for (std::size_t f = 0; f < room.depth.size(); ++f) {
-      integrator->Integrate(room.depth[f], room.camera, room.poses[f], &grid);
-    }
-    ms[pass] =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
-        static_cast<double>(room.depth.size());
-  }
-  std::printf(
-      "[ speed ] weighted 640x480 @ 1 cm: %.1f ms/frame (allocating), %.1f ms/frame "
-      "(revisit); %zu blocks, %zu voxels\n",
-      ms[0], ms[1], grid.BlockCount(), grid.ActiveVoxelCount());
-  RecordProperty("ms_per_frame_first", ms[0]);
-  RecordProperty("ms_per_frame_revisit", ms[1]);
-  EXPECT_LT(ms[1], 1000.0) << "pathologically slow";
 }
 
 }  // namespace

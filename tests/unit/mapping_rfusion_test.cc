@@ -4,7 +4,6 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -189,25 +188,15 @@ TEST(RFusionIntegrator, LeavesAPerfectPlaneUntouched) {
 struct NoisyResult {
   double mean_m = 0.0;
   double p90_m = 0.0;
-  double ms_per_frame = 0.0;
 };
 
 NoisyResult FuseAndEvaluate(const std::string& name, const IntegratorOptions& o,
                             const test::RoomFrames& room, const Mesh& gt) {
   auto integrator = MakeIntegrator(name, o);
   NoisyResult r;
-  r.ms_per_frame = 1e300;
   TsdfGrid grid(GridOptions(0.02, 0.08));
-  for (int pass = 0; pass < 2; ++pass) {  // the faster of two runs on fresh grids
-    grid = TsdfGrid(GridOptions(0.02, 0.08));
-    const auto t0 = std::chrono::steady_clock::now();
-    for (std::size_t f = 0; f < room.depth.size(); ++f) {
-      integrator->Integrate(room.depth[f], room.camera, room.poses[f], &grid);
-    }
-    r.ms_per_frame = std::min(
-        r.ms_per_frame,
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
-            static_cast<double>(room.depth.size()));
+  for (std::size_t f = 0; f < room.depth.size(); ++f) {
+    integrator->Integrate(room.depth[f], room.camera, room.poses[f], &grid);
   }
   MeshOptions mo;
   mo.compute_normals = false;
@@ -232,42 +221,11 @@ TEST(RFusionIntegrator, LowersTheSurfaceErrorOnNoisyDepth) {
   const NoisyResult rfusion = FuseAndEvaluate("rfusion", o, room, gt);
   std::printf(
       "[ rfusion noisy room ] mean accuracy weighted %.2f mm, rfusion %.2f mm (ratio %.3f); "
-      "p90 %.2f / %.2f mm (ratio %.3f); %.1f / %.1f ms per frame (ratio %.2f)\n",
+      "p90 %.2f / %.2f mm (ratio %.3f)\n",
       1e3 * weighted.mean_m, 1e3 * rfusion.mean_m, rfusion.mean_m / weighted.mean_m,
-      1e3 * weighted.p90_m, 1e3 * rfusion.p90_m, rfusion.p90_m / weighted.p90_m,
-      weighted.ms_per_frame, rfusion.ms_per_frame, rfusion.ms_per_frame / weighted.ms_per_frame);
+      1e3 * weighted.p90_m, 1e3 * rfusion.p90_m, rfusion.p90_m / weighted.p90_m);
   RecordProperty("mean_ratio", std::to_string(rfusion.mean_m / weighted.mean_m));
   EXPECT_LT(rfusion.mean_m, 0.95 * weighted.mean_m);
-}
-
-TEST(RFusionSpeed, Room640x480AtOneCentimetre) {
-  // Time per frame of rfusion (default options) and weighted on the same four noisy 640 x 480
-  // frames (sigma = 1 cm), 1 cm voxels, each fused twice: allocating, then revisiting (the
-  // figures of docs/mapping.md "RFusion").
-  const test::RoomFrames room = NoisyRoom(Camera{525, 525, 319.5, 239.5, 640, 480}, 4, 0.01, 3);
-  auto time_per_frame = [&](const std::string& name, double ms[2]) {
-    TsdfGrid grid(GridOptions(0.01, 0.04));
-    auto integrator = MakeIntegrator(name, {});
-    for (int pass = 0; pass < 2; ++pass) {
-      const auto t0 = std::chrono::steady_clock::now();
-      for (std::size_t f = 0; f < room.depth.size(); ++f) {
-        integrator->Integrate(room.depth[f], room.camera, room.poses[f], &grid);
-      }
-      ms[pass] =
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() /
-          static_cast<double>(room.depth.size());
-    }
-  };
-  double weighted[2], rfusion[2];
-  time_per_frame("weighted", weighted);
-  time_per_frame("rfusion", rfusion);
-  std::printf(
-      "[ speed ] 640x480 @ 1 cm, ms/frame allocating / revisit: weighted %.1f / %.1f, rfusion "
-      "%.1f / %.1f (ratio %.2f / %.2f)\n",
-      weighted[0], weighted[1], rfusion[0], rfusion[1], rfusion[0] / weighted[0],
-      rfusion[1] / weighted[1]);
-  RecordProperty("revisit_ratio", std::to_string(rfusion[1] / weighted[1]));
-  EXPECT_LT(rfusion[1], 5000.0) << "pathologically slow";
 }
 
 }  // namespace
