@@ -102,4 +102,23 @@ struct FuseArgs {
 void AddFuseCommand(CLI::App* app, FuseArgs* args);
 int RunFuse(const FuseArgs& args);
 
+// `dualgrid experiment convergence|farsighted|noise-room` (app/experiment_command.cc).
+struct ExperimentArgs {
+  CLI::App* command = nullptr;  ///< the `experiment` parent; set by AddExperimentCommand
+  std::string out;
+};
+
+void AddExperimentCommand(CLI::App* app, ExperimentArgs* args);
+int RunExperiment(const ExperimentArgs& args);
+
+// `dualgrid track` (app/track_command.cc).
+struct TrackArgs {
+  CLI::App* command = nullptr;  ///< set by AddTrackCommand
+  std::string data;
+  std::string out;
+};
+
+void AddTrackCommand(CLI::App* app, TrackArgs* args);
+int RunTrack(const TrackArgs& args);
+
 }  // namespace dg::cli

@@ -25,10 +25,7 @@ struct Stub {
 };
 
 constexpr Stub kStubs[] = {
-    {"track", "Run the visual odometry front end alone", "issue 5"},
     {"run", "Run the whole system: tracking, fusion, bundle adjustment, refresh", "issue 7"},
-    {"experiment", "Reproduce the thesis experiments (convergence, farsighted, noise-room, ...)",
-     "issue 4"},
 };
 
 }  // namespace
@@ -59,6 +56,10 @@ int main(int argc, char** argv) {
   dg::cli::AddFuseCommand(&app, &fuse_args);
   dg::cli::BenchArgs bench_args;
   dg::cli::AddBenchCommand(&app, &bench_args);
+  dg::cli::ExperimentArgs experiment_args;
+  dg::cli::AddExperimentCommand(&app, &experiment_args);
+  dg::cli::TrackArgs track_args;
+  dg::cli::AddTrackCommand(&app, &track_args);
 
   std::vector<std::pair<CLI::App*, const Stub*>> stubs;
   for (const Stub& stub : kStubs) {
@@ -78,6 +79,8 @@ int main(int argc, char** argv) {
     if (info->parsed()) return dg::cli::RunInfo(info_args);
     if (synth_args.command->parsed()) return dg::cli::RunSynth(synth_args);
     if (fuse_args.command->parsed()) return dg::cli::RunFuse(fuse_args);
+    if (experiment_args.command->parsed()) return dg::cli::RunExperiment(experiment_args);
+    if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_args.render->parsed() || bench_args.sorf->parsed() ||
         bench_args.integrate->parsed() ||
