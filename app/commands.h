@@ -73,6 +73,8 @@ struct BenchArgs {
   CLI::App* render = nullptr;  ///< set by AddBenchCommand
   CLI::App* sorf = nullptr;
   CLI::App* integrate = nullptr;
+  CLI::App* mapping = nullptr;
+  /// Further subcommands main() routes to RunBench: `mapping` and the ones not implemented yet.
   std::vector<CLI::App*> stubs;
   std::string scene = "room";
   int frames = 30;
@@ -80,6 +82,15 @@ struct BenchArgs {
   double voxel_size_m = 0.01;
   double noise_sigma_m = 0.01;
   std::string out;
+  // --- bench mapping ---
+  int mapping_frames = 20;               ///< frames of the synthetic room orbit
+  int sor_frames = 3;                    ///< labelled clouds for SORF vs PCL SOR
+  std::string mapping_noise = "kinect";  ///< depth noise model (none|gaussian|kinect|stereo)
+  /// Output folder: bench_mapping.json, the frame and cloud files, the Open3D meshes.
+  std::string mapping_out = "out/bench_mapping";
+  std::string peers_dir;  ///< folder of dg_bench_*; empty = next to the dualgrid binary
+  std::vector<double> mapping_voxel_sizes_m = {0.01, 0.02};
+  std::vector<int> mapping_threads = {1, 2};
 };
 
 void AddBenchCommand(CLI::App* app, BenchArgs* args);
