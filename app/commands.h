@@ -127,6 +127,12 @@ struct TrackArgs {
   CLI::App* command = nullptr;  ///< set by AddTrackCommand
   std::string data;
   std::string out;
+  std::string config;
+  std::vector<std::string> sets;
+  std::string format;
+  std::string camera_preset;
+  int max_frames = 0;  ///< 0 = all
+  bool print_config = false;
 };
 
 void AddTrackCommand(CLI::App* app, TrackArgs* args);
