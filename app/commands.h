@@ -113,10 +113,59 @@ struct FuseArgs {
 void AddFuseCommand(CLI::App* app, FuseArgs* args);
 int RunFuse(const FuseArgs& args);
 
-// `dualgrid experiment convergence|farsighted|noise-room` (app/experiment_command.cc).
+// `dualgrid experiment convergence|farsighted|noise-room` (app/experiment_*.cc,
+// docs/experiments.md). A value of 0 for voxel or truncation sizes means the experiment's default.
+struct ConvergenceArgs {
+  std::string out;
+  int instances = 200;                         ///< noisy instances fused, 1..N
+  double noise_voxels = 5.0;                   ///< depth noise sigma in voxels (thesis N(0, 5 tau))
+  double voxel_size_m = 0.01;                  ///< tau
+  double truncation_voxels = 0.0;              ///< mu / tau; 0 = max(3, 3 sigma / tau)
+  int rows = 16;                               ///< image rows (the extrusion along y)
+  std::string integrators = "weighted,rls,rfusion";
+  std::uint64_t seed = 1;
+  bool no_plots = false;
+};
+
+struct FarsightedArgs {
+  std::string out;
+  double range_m = 3.0;            ///< camera to the wall centre
+  double angle_deg = 30.0;         ///< each camera's view angle to the wall normal (+ and -)
+  double voxel_size_m = 0.02;      ///< tau
+  double truncation_voxels = 6.0;  ///< mu / tau
+  double bias_voxels = 2.0;        ///< far-sighted case: both depths pushed beyond the wall
+  double stereo_sigma_px = 0.3;    ///< disparity noise of sigma_z = z^2 sigma_d / (f B)
+  double stereo_baseline_m = 0.12;
+  std::string integrators = "weighted,rls,rfusion";
+  std::uint64_t seed = 1;
+  bool no_plots = false;
+};
+
+struct NoiseRoomArgs {
+  std::string out;
+  std::string frames = "6,12,60";
+  std::string trajectories = "orbit,walk,loop,fast";
+  std::string noise = "none,kinect,stereo";
+  std::string integrators = "weighted,rls,rfusion";
+  std::string resolution = "320x240";  ///< fx = 525 px scaled with the width
+  double voxel_size_m = 0.02;
+  double truncation_voxels = 4.0;
+  /// Disparity noise, pixels of this resolution; 0 = 0.3 px at 640 wide, scaled with the width
+  /// (so sigma_z in metres does not depend on the resolution).
+  double stereo_sigma_px = 0.0;
+  double stereo_baseline_m = 0.12;
+  long samples = 100'000;  ///< GT samples for completeness
+  std::uint64_t seed = 1;
+};
+
 struct ExperimentArgs {
   CLI::App* command = nullptr;  ///< the `experiment` parent; set by AddExperimentCommand
-  std::string out;
+  CLI::App* convergence = nullptr;
+  CLI::App* farsighted = nullptr;
+  CLI::App* noise_room = nullptr;
+  ConvergenceArgs convergence_args;
+  FarsightedArgs farsighted_args;
+  NoiseRoomArgs noise_room_args;
 };
 
 void AddExperimentCommand(CLI::App* app, ExperimentArgs* args);

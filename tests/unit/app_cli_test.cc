@@ -33,7 +33,7 @@ TEST(Cli, HelpListsEverySubcommand) {
 }
 
 TEST(Cli, StubsSayNotImplementedAndFail) {
-  for (const char* sub : {"run", "experiment"}) {
+  for (const char* sub : {"run"}) {
     std::string out;
     EXPECT_EQ(RunDualgrid(std::string(sub) + " --whatever 1", &out), 3) << sub;
     EXPECT_THAT(out, HasSubstr("not implemented")) << sub;
