@@ -454,6 +454,8 @@ int RunMappingBench(const BenchArgs& args) {
             entry["blocks"] = grid.BlockCount();
             entry["observed_voxels"] = grid.ActiveVoxelCount();
             entry["bytes_per_voxel"] = grid.BytesPerVoxel();
+            entry["grid_mb"] = grid.MemoryBytes() / 1048576.0;
+            entry["peak_rss_mb_so_far"] = PeakRssMb();
             entry["bytes_per_observed_voxel"] =
                 grid.ActiveVoxelCount() ? double(grid.MemoryBytes()) / grid.ActiveVoxelCount()
                                         : 0.0;
@@ -494,7 +496,10 @@ int RunMappingBench(const BenchArgs& args) {
         std::string peer_args = flags;
         if (threads == eval_threads) peer_args += " --mesh " + ShellQuote(mesh_path);
         const PeerResult peer =
-            RunPeer(open3d_bin, peer_args, "OMP_NUM_THREADS=" + std::to_string(threads), out_dir);
+            // Passive OpenMP waits: on a shared, loaded machine spinning threads that wait at a
+            // barrier would be charged to Open3D (10x slower at 2 threads when measured so).
+            RunPeer(open3d_bin, peer_args,
+                    "OMP_WAIT_POLICY=PASSIVE OMP_NUM_THREADS=" + std::to_string(threads), out_dir);
         if (!peer.ran) {
           std::printf("bench mapping: Open3D %s %d threads failed: %s\n", VoxelTag(voxel).c_str(),
                       threads, peer.error.c_str());
@@ -655,8 +660,30 @@ int RunMappingBench(const BenchArgs& args) {
   }
   const double rss = PeakRssMb();
   std::printf(
+      "\n| voxel | method | allocated voxels | B per allocated voxel | grid MB | peak RSS MB "
+      "|\n|---|---|---|---|---|---|\n");
+  for (const double voxel : args.mapping_voxel_sizes_m) {
+    for (const auto& e : j_integration) {
+      if (e["integrator"] != "weighted" || e["voxel_size_m"].get<double>() != voxel) continue;
+      std::printf("| %s | dualgrid weighted | %zu | %.2f | %.0f | %.0f (this process so far) |\n",
+                  VoxelTag(voxel).c_str(), e["blocks"].get<std::size_t>() * 512,
+                  e["bytes_per_voxel"].get<double>(), e["grid_mb"].get<double>(),
+                  e["peak_rss_mb_so_far"].get<double>());
+      break;
+    }
+    for (const auto& e : j_open3d) {
+      if (e["voxel_size_m"].get<double>() != voxel) continue;
+      const double bytes = e["voxels"].get<double>() * e["bytes_per_voxel_payload"].get<double>();
+      std::printf("| %s | Open3D ScalableTSDFVolume | %zu | %zu (payload) | %.0f | %.0f (peer) |\n",
+                  VoxelTag(voxel).c_str(), e["voxels"].get<std::size_t>(),
+                  e["bytes_per_voxel_payload"].get<std::size_t>(), bytes / 1048576.0,
+                  e["peak_rss_mb"].get<double>());
+      break;
+    }
+  }
+  std::printf(
       "\nmemory: weighted grid up to %.2f B per allocated voxel; peak RSS %.0f MB "
-      "(dualgrid)\n",
+      "(dualgrid, surface evaluation included)\n",
       peak_bytes_per_voxel_weighted, rss);
 
   nlohmann::json j = {{"frames", n},
