@@ -64,9 +64,16 @@ void IntegratorOptions::Check() const {
   if (!std::isfinite(rfusion_lambda0) || rfusion_lambda0 < 0.0) {
     Fail("rfusion_lambda0", "finite and >= 0", rfusion_lambda0);
   }
+  if (!std::isfinite(rfusion_noise_knee_voxels) || rfusion_noise_knee_voxels < 0.0) {
+    Fail("rfusion_noise_knee_voxels", "finite and >= 0", rfusion_noise_knee_voxels);
+  }
   positive("rfusion_reference_weight", rfusion_reference_weight, "(units of W)");
   if (rfusion_iterations < 1) {
     Fail("rfusion_iterations", ">= 1", static_cast<double>(rfusion_iterations));
+  }
+  if (!std::isfinite(rfusion_relaxation) || rfusion_relaxation <= 0.0 ||
+      rfusion_relaxation >= 2.0) {
+    Fail("rfusion_relaxation", "in (0, 2)", rfusion_relaxation);
   }
   if (!std::isfinite(rfusion_clamp_epsilon) || rfusion_clamp_epsilon < 0.0 ||
       rfusion_clamp_epsilon >= 1.0) {
@@ -129,8 +136,10 @@ std::string DescribeOptions(const IntegratorOptions& o) {
   add("rls_min_gain", Num(o.rls_min_gain));
   add("rls_reset_weight", Num(o.rls_reset_weight));
   add("rfusion_lambda0", Num(o.rfusion_lambda0));
+  add("rfusion_noise_knee_voxels", Num(o.rfusion_noise_knee_voxels));
   add("rfusion_reference_weight", Num(o.rfusion_reference_weight));
   add("rfusion_iterations", std::to_string(o.rfusion_iterations));
+  add("rfusion_relaxation", Num(o.rfusion_relaxation));
   add("rfusion_clamp_epsilon", Num(o.rfusion_clamp_epsilon));
   return s;
 }

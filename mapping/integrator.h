@@ -62,12 +62,20 @@ struct IntegratorOptions {
   /// units of the measurement weight w (a term of lambda 1 counts like one measurement of
   /// weight 1); 0 = no regularisation (then rfusion equals weighted).
   double rfusion_lambda0 = 1.0;
+  /// lambda follows the frame's depth noise: lambda0 is scaled by min(1, (sigma / (knee *
+  /// voxel))^2), sigma the frame's noise estimated from its depth image (mapping/depth_noise.h),
+  /// so clean depth is fused as by `weighted` and noise of `knee` voxels or more gets lambda0.
+  /// Voxels (>= 0); 0 = no scaling (lambda0 on every frame).
+  double rfusion_noise_knee_voxels = 0.25;
   /// w_ref (> 0), units of W: lambda_v = lambda0 w_ref / (w_ref + W_v) fades as the voxel's
   /// accumulated weight W_v grows (half of lambda0 at W_v = w_ref).
   double rfusion_reference_weight = 2.0;
   /// Gauss-Seidel sweeps over the frame's band voxels per frame (>= 1), warm started from the
   /// weighted result.
   int rfusion_iterations = 4;
+  /// Over-relaxation omega of the sweeps, in (0, 2): 1 = Gauss-Seidel; above 1 (SOR) converges
+  /// in fewer sweeps on these systems (docs/mapping.md "RFusion").
+  double rfusion_relaxation = 1.3;
   /// Band restriction: a voxel is clamped when |D| >= 1 - eps (measurement or prior, or grid
   /// value outside the frame); difference terms touching a clamped voxel are dropped; in [0, 1).
   double rfusion_clamp_epsilon = 1e-3;

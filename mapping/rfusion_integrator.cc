@@ -10,10 +10,10 @@
 #include <cassert>
 #include <cmath>
 #include <cstdint>
-#include <memory>
 #include <unordered_map>
 #include <vector>
 
+#include "mapping/depth_noise.h"
 #include "mapping/projective_integration.h"
 
 namespace dg::mapping {
@@ -45,23 +45,43 @@ struct BandVoxel {
   float lambda_hi[3];    ///< lambda of the term centred at v + e_a (or 0)
 };
 
-// Data of the frame's unknowns in one block (only for blocks the frame updates).
-struct UnknownData {
-  // rhs and lambda live in the block's leaf buffers (tsdf and weight) between the measurement
-  // pass and the write-back, which saves 4 KB of scratch memory per block and frame.
-  float* rhs = nullptr;             ///< W xbar + w y (the tsdf leaf buffer)
-  std::array<float, kVoxels> wsum;  ///< W + w (the weighted update's denominator)
-  float* lambda = nullptr;  ///< lambda_v = lambda0 w_ref / (w_ref + W_v) (the weight leaf buffer)
-  std::vector<BandVoxel> band;  ///< the block's band voxels in index order
-};
-
+// One block of the solve: a block the frame updates (index < frame_blocks, with rhs, lambda and
+// wsum) or an observed grid block beside one (constants).
 struct SolveBlock {
   openvdb::Coord origin;
-  std::array<int, 6> neighbour{-1, -1, -1, -1, -1, -1};  ///< -x, +x, -y, +y, -z, +z (or -1)
-  internal::BlockRefs refs;                              ///< the frame's leaves (frame blocks)
+  std::array<int, 6> neighbour;  ///< -x, +x, -y, +y, -z, +z (or -1)
+  internal::BlockRefs refs;      ///< the frame's leaves (frame blocks)
+  // rhs and lambda live in the block's leaf buffers (tsdf and weight) between the measurement
+  // pass and the write-back, which saves 4 KB of scratch memory per block and frame.
+  float* rhs = nullptr;     ///< W xbar + w y (the tsdf leaf buffer; frame blocks)
+  float* lambda = nullptr;  ///< lambda_v = lambda0 w_ref / (w_ref + W_v) (the weight leaf buffer)
   std::array<float, kVoxels> x;  ///< iterate (unknowns) or constant grid value
-  std::array<std::uint8_t, kVoxels> flags{};
-  std::unique_ptr<UnknownData> unknown;  ///< null for constant neighbour blocks
+  std::array<std::uint8_t, kVoxels> flags;
+};
+
+// Per frame block: the weighted update's denominator and the band rows.
+struct FrameBlockData {
+  std::array<float, kVoxels> wsum;  ///< W + w
+  std::vector<BandVoxel> band;      ///< the block's band voxels in index order
+  std::size_t unknowns = 0;         ///< voxels of S in the block
+  std::size_t terms = 0;            ///< kept difference terms centred in the block
+};
+
+// Scratch memory of one frame's solve, kept per calling thread so that a live map does not
+// allocate (and page-fault in) a few megabytes per frame. Integrate never runs twice at once on
+// one thread, so one workspace per thread serves any number of integrators and grids.
+struct Workspace {
+  std::vector<SolveBlock> blocks;  ///< [0, block_count): frame blocks, then constant neighbours
+  std::size_t block_count = 0;
+  std::vector<FrameBlockData> frame;  ///< [0, frame_blocks)
+  std::vector<TsdfLeaf::NodeMaskType> old_masks;
+  std::unordered_map<std::uint64_t, int> index;
+  std::array<std::vector<std::size_t>, 2> parity;
+
+  SolveBlock& Add() {
+    if (block_count == blocks.size()) blocks.emplace_back();
+    return blocks[block_count++];
+  }
 };
 
 constexpr int kHalo = 2;
@@ -98,10 +118,6 @@ inline Loc Step(const std::vector<SolveBlock>& blocks, int b, const std::array<i
     p[axis] -= kBlockDim;
   }
   return Loc{b, LocalIndex(p[0], p[1], p[2])};
-}
-
-inline std::uint8_t FlagsAt(const std::vector<SolveBlock>& blocks, const Loc& loc) {
-  return loc.block < 0 ? kUnobserved : blocks[static_cast<std::size_t>(loc.block)].flags[loc.index];
 }
 
 inline std::array<int, 3> LocalCoords(int i) {
@@ -186,6 +202,80 @@ void ParallelOver(std::size_t n, const Fn& fn) {
   });
 }
 
+// 6'. Exact reference: assemble A = diag(W + w) + D^T Lambda D term by term over all of S and
+// solve by sparse LDLT (double precision); the result replaces x of the frame's unknowns.
+void SolveExact(Workspace& ws, std::size_t frame_blocks) {
+  std::vector<SolveBlock>& blocks = ws.blocks;
+  std::vector<std::vector<int>> ids(frame_blocks);
+  int n = 0;
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    ids[b].assign(kVoxels, -1);
+    for (int i = 0; i < kVoxels; ++i) {
+      if ((blocks[b].flags[static_cast<std::size_t>(i)] & kStateMask) == kUnknown) {
+        ids[b][static_cast<std::size_t>(i)] = n++;
+      }
+    }
+  }
+  auto id_of = [&](const Loc& c) {
+    return c.block >= 0 && static_cast<std::size_t>(c.block) < frame_blocks
+               ? ids[static_cast<std::size_t>(c.block)][static_cast<std::size_t>(c.index)]
+               : -1;
+  };
+  auto term = [&](const Loc& c, int axis) {
+    return c.block >= 0 &&
+           (blocks[static_cast<std::size_t>(c.block)].flags[static_cast<std::size_t>(c.index)] &
+            (kTermBit0 << axis));
+  };
+  std::vector<Eigen::Triplet<double>> triplets;
+  Eigen::VectorXd rhs(n);
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    for (int i = 0; i < kVoxels; ++i) {
+      const int id = ids[b][static_cast<std::size_t>(i)];
+      if (id < 0) continue;
+      triplets.emplace_back(id, id, ws.frame[b].wsum[static_cast<std::size_t>(i)]);
+      rhs[id] = blocks[b].rhs[static_cast<std::size_t>(i)];
+    }
+  }
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    for (int i = 0; i < kVoxels; ++i) {
+      const Loc centre{static_cast<int>(b), i};
+      const std::array<int, 3> l = LocalCoords(i);
+      for (int a = 0; a < 3; ++a) {
+        if (!term(centre, a)) continue;
+        const double lam = blocks[b].lambda[static_cast<std::size_t>(i)];
+        const std::array<Loc, 3> s = {Step(blocks, static_cast<int>(b), l, a, -1), centre,
+                                      Step(blocks, static_cast<int>(b), l, a, +1)};
+        const std::array<double, 3> c = {1.0, -2.0, 1.0};
+        for (std::size_t p = 0; p < 3; ++p) {
+          const int row = id_of(s[p]);
+          if (row < 0) continue;
+          for (std::size_t q = 0; q < 3; ++q) {
+            const double value = lam * c[p] * c[q];
+            const int col = id_of(s[q]);
+            if (col >= 0) {
+              triplets.emplace_back(row, col, value);
+            } else {
+              rhs[row] -= value * blocks[static_cast<std::size_t>(s[q].block)]
+                                      .x[static_cast<std::size_t>(s[q].index)];
+            }
+          }
+        }
+      }
+    }
+  }
+  Eigen::SparseMatrix<double> A(n, n);
+  A.setFromTriplets(triplets.begin(), triplets.end());
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(A);
+  assert(ldlt.info() == Eigen::Success);  // A is symmetric positive definite (W + w > 0)
+  const Eigen::VectorXd x = ldlt.solve(rhs);
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    for (int i = 0; i < kVoxels; ++i) {
+      const int id = ids[b][static_cast<std::size_t>(i)];
+      if (id >= 0) blocks[b].x[static_cast<std::size_t>(i)] = static_cast<float>(x[id]);
+    }
+  }
+}
+
 }  // namespace
 
 RFusionIntegrator::RFusionIntegrator(const IntegratorOptions& options) : Integrator(options) {}
@@ -216,17 +306,25 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
   const std::vector<internal::BlockRefs> refs = internal::AllocateBlocks(frame, grid);
   const std::size_t frame_blocks = refs.size();
 
+  // A thread_local is not captured by the lambdas below (TBB workers would see their own):
+  // they capture this reference to the calling thread's workspace.
+  thread_local Workspace thread_workspace;
+  Workspace& ws = thread_workspace;
+  ws.block_count = 0;
+  for (std::size_t b = 0; b < frame_blocks; ++b) ws.Add();
+  if (ws.frame.size() < frame_blocks) ws.frame.resize(frame_blocks);
+  ws.old_masks.resize(frame_blocks);
+  std::vector<SolveBlock>& blocks = ws.blocks;
+
   // 1. Snapshot the prior (D, W) of the frame's blocks into x / wsum and their old observed masks.
-  std::vector<SolveBlock> blocks(frame_blocks);
-  std::vector<TsdfLeaf::NodeMaskType> old_masks(frame_blocks);
   ParallelOver(frame_blocks, [&](std::size_t b) {
     SolveBlock& sb = blocks[b];
     sb.refs = refs[b];
     sb.origin = refs[b].tsdf->origin();
-    sb.unknown = std::make_unique<UnknownData>();
+    sb.neighbour.fill(-1);
     std::copy_n(refs[b].tsdf->buffer().data(), kVoxels, sb.x.data());
-    std::copy_n(refs[b].weight->buffer().data(), kVoxels, sb.unknown->wsum.data());
-    old_masks[b] = refs[b].tsdf->getValueMask();
+    std::copy_n(refs[b].weight->buffer().data(), kVoxels, ws.frame[b].wsum.data());
+    ws.old_masks[b] = refs[b].tsdf->getValueMask();
   });
 
   // 2. The measurements (ALGORITHMS.md §2) through the shared scheme: store D = y and W = -w
@@ -240,44 +338,62 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
 
   // 3. Classify every voxel of the frame's blocks; warm start from the weighted result (§3,
   // computed exactly as WeightedIntegrator does, so lambda0 = 0 reproduces it).
-  const float lambda0 = static_cast<float>(options_.rfusion_lambda0);
+  RFusionStats local_stats;
+  if (options_.rfusion_noise_knee_voxels > 0.0 && options_.rfusion_lambda0 > 0.0) {
+    DepthNoiseEstimateOptions noise_options;
+    noise_options.min_depth_m = options_.min_depth_m;
+    noise_options.max_depth_m = options_.max_depth_m;
+    local_stats.noise_sigma_m = EstimateDepthNoise(depth_m, noise_options).sigma_m;
+    const double ratio =
+        local_stats.noise_sigma_m / (options_.rfusion_noise_knee_voxels * grid->voxel_size_m());
+    local_stats.lambda_scale = std::min(1.0, ratio * ratio);
+  }
+  const float lambda0 = static_cast<float>(options_.rfusion_lambda0 * local_stats.lambda_scale);
   const float w_ref = static_cast<float>(options_.rfusion_reference_weight);
   const float clamp_limit = 1.0f - static_cast<float>(options_.rfusion_clamp_epsilon);
   ParallelOver(frame_blocks, [&](std::size_t b) {
     SolveBlock& sb = blocks[b];
-    UnknownData& u = *sb.unknown;
+    FrameBlockData& fb = ws.frame[b];
     float* const D = sb.refs.tsdf->buffer().data();
     float* const W = sb.refs.weight->buffer().data();
-    u.rhs = D;  // D[i] = y and W[i] = -w are read before rhs and lambda overwrite them
-    u.lambda = W;
+    sb.rhs = D;  // D[i] = y and W[i] = -w are read before rhs and lambda overwrite them
+    sb.lambda = W;
+    std::size_t unknowns = 0;
     for (int i = 0; i < kVoxels; ++i) {
+      const auto v = static_cast<std::size_t>(i);
       if (W[i] < 0.0f) {
         const float y = D[i], w = -W[i];
-        const float xbar = sb.x[static_cast<std::size_t>(i)];
-        const float prior = u.wsum[static_cast<std::size_t>(i)];
+        const float xbar = sb.x[v];
+        const float prior = fb.wsum[v];
         const float sum = prior + w;
         const float rhs = prior * xbar + w * y;
-        sb.x[static_cast<std::size_t>(i)] = rhs * (1.0f / sum);
-        u.rhs[static_cast<std::size_t>(i)] = rhs;
-        u.wsum[static_cast<std::size_t>(i)] = sum;
-        u.lambda[static_cast<std::size_t>(i)] = lambda0 * w_ref / (w_ref + prior);  // §5
+        sb.x[v] = rhs * (1.0f / sum);
+        sb.rhs[v] = rhs;
+        fb.wsum[v] = sum;
+        sb.lambda[v] = lambda0 * w_ref / (w_ref + prior);  // §5
         const bool clamped =
             std::abs(y) >= clamp_limit || (prior > 0.0f && std::abs(xbar) >= clamp_limit);
-        sb.flags[static_cast<std::size_t>(i)] = kUnknown | (clamped ? kClamped : 0);
-      } else if (old_masks[b].isOn(static_cast<openvdb::Index>(i))) {
-        const bool clamped = std::abs(sb.x[static_cast<std::size_t>(i)]) >= clamp_limit;
-        sb.flags[static_cast<std::size_t>(i)] = kConstant | (clamped ? kClamped : 0);
+        sb.flags[v] = kUnknown | (clamped ? kClamped : 0);
+        ++unknowns;
+      } else if (ws.old_masks[b].isOn(static_cast<openvdb::Index>(i))) {
+        const bool clamped = std::abs(sb.x[v]) >= clamp_limit;
+        sb.flags[v] = kConstant | (clamped ? kClamped : 0);
       } else {
-        sb.flags[static_cast<std::size_t>(i)] = kUnobserved;
+        sb.flags[v] = kUnobserved;
       }
     }
+    fb.unknowns = unknowns;
+    fb.terms = 0;
+    fb.band.clear();
   });
 
   // 4. Face neighbours: frame blocks, or grid blocks the frame does not touch (constants).
-  std::unordered_map<std::uint64_t, int> index;
-  index.reserve(frame_blocks * 2);
-  for (std::size_t b = 0; b < frame_blocks; ++b) index[OriginKey(blocks[b].origin)] = int(b);
   if (lambda0 > 0.0f) {
+    ws.index.clear();
+    ws.index.reserve(frame_blocks * 2);
+    for (std::size_t b = 0; b < frame_blocks; ++b) {
+      ws.index[OriginKey(blocks[b].origin)] = static_cast<int>(b);
+    }
     const TsdfGrid::Impl& g = grid->impl();
     openvdb::tree::ValueAccessor<const TsdfTree> acc(g.tsdf->constTree());
     for (std::size_t b = 0; b < frame_blocks; ++b) {
@@ -285,20 +401,26 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
         openvdb::Coord o = blocks[b].origin;
         o[n / 2] += (n % 2 == 0 ? -kBlockDim : kBlockDim);
         const std::uint64_t key = OriginKey(o);
-        auto it = index.find(key);
-        if (it == index.end()) {
+        auto it = ws.index.find(key);
+        if (it == ws.index.end()) {
           const TsdfLeaf* leaf = acc.probeConstLeaf(o);
           if (leaf == nullptr) continue;
-          SolveBlock sb;
+          SolveBlock& sb = ws.Add();  // may move `blocks`' storage: index it again below
           sb.origin = o;
+          sb.neighbour.fill(-1);
+          sb.rhs = nullptr;
+          sb.lambda = nullptr;
           std::copy_n(leaf->buffer().data(), kVoxels, sb.x.data());
+          const TsdfLeaf::NodeMaskType& mask = leaf->getValueMask();
           for (int i = 0; i < kVoxels; ++i) {
-            if (!leaf->isValueOn(static_cast<openvdb::Index>(i))) continue;
-            const bool clamped = std::abs(sb.x[static_cast<std::size_t>(i)]) >= clamp_limit;
-            sb.flags[static_cast<std::size_t>(i)] = kConstant | (clamped ? kClamped : 0);
+            const auto v = static_cast<std::size_t>(i);
+            if (!mask.isOn(static_cast<openvdb::Index>(i))) {
+              sb.flags[v] = kUnobserved;
+            } else {
+              sb.flags[v] = kConstant | (std::abs(sb.x[v]) >= clamp_limit ? kClamped : 0);
+            }
           }
-          blocks.push_back(std::move(sb));
-          it = index.emplace(key, static_cast<int>(blocks.size() - 1)).first;
+          it = ws.index.emplace(key, static_cast<int>(ws.block_count - 1)).first;
         }
         blocks[b].neighbour[static_cast<std::size_t>(n)] = it->second;
       }
@@ -306,82 +428,70 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
   }
 
   // 5. Kept difference terms (band restriction, ALGORITHMS.md §5 "Measured facts"): centre in S
-  // with lambda > 0, all three stencil voxels observed and none clamped.
+  // with lambda > 0, all three stencil voxels observed and none clamped. The stencil's outer
+  // voxels are read from a padded copy of the block's flags (one layer of each face neighbour).
+  constexpr int kCells = kPadded * kPadded * kPadded;
+  constexpr int kStride[3] = {kPadded * kPadded, kPadded, 1};
+  auto flags_of = [](const SolveBlock& n, int i) { return n.flags[static_cast<std::size_t>(i)]; };
   if (lambda0 > 0.0f) {
     ParallelOver(frame_blocks, [&](std::size_t b) {
       SolveBlock& sb = blocks[b];
+      std::array<std::uint8_t, kCells> pad;
+      FillPaddedOneLayer(blocks, sb, flags_of, kUnobserved, pad.data());
+      std::size_t terms = 0;
       for (int i = 0; i < kVoxels; ++i) {
         std::uint8_t& f = sb.flags[static_cast<std::size_t>(i)];
-        if ((f & kStateMask) != kUnknown || (f & kClamped) ||
-            !(sb.unknown->lambda[static_cast<std::size_t>(i)] > 0.0f)) {
+        if ((f & (kStateMask | kClamped)) != kUnknown ||
+            !(sb.lambda[static_cast<std::size_t>(i)] > 0.0f)) {
           continue;
         }
         const std::array<int, 3> l = LocalCoords(i);
+        const int q = PaddedIndex(l[0], l[1], l[2]);
         for (int a = 0; a < 3; ++a) {
-          const std::uint8_t lo = FlagsAt(blocks, Step(blocks, int(b), l, a, -1));
-          const std::uint8_t hi = FlagsAt(blocks, Step(blocks, int(b), l, a, +1));
+          const std::uint8_t lo = pad[static_cast<std::size_t>(q - kStride[a])];
+          const std::uint8_t hi = pad[static_cast<std::size_t>(q + kStride[a])];
           const bool keep = (lo & kStateMask) != kUnobserved && (hi & kStateMask) != kUnobserved &&
                             !(lo & kClamped) && !(hi & kClamped);
-          if (keep) f = static_cast<std::uint8_t>(f | (kTermBit0 << a));
+          if (keep) {
+            f = static_cast<std::uint8_t>(f | (kTermBit0 << a));
+            ++terms;
+          }
         }
       }
+      ws.frame[b].terms = terms;
     });
   }
 
-  RFusionStats local_stats;
   for (std::size_t b = 0; b < frame_blocks; ++b) {
-    for (int i = 0; i < kVoxels; ++i) {
-      const std::uint8_t f = blocks[b].flags[static_cast<std::size_t>(i)];
-      if ((f & kStateMask) != kUnknown) continue;
-      ++local_stats.unknowns;
-      for (int a = 0; a < 3; ++a) local_stats.terms += (f & (kTermBit0 << a)) ? 1 : 0;
-    }
+    local_stats.unknowns += ws.frame[b].unknowns;
+    local_stats.terms += ws.frame[b].terms;
   }
-
-  auto term = [&](const Loc& c, int axis) {
-    return c.block >= 0 &&
-           (blocks[static_cast<std::size_t>(c.block)].flags[c.index] & (kTermBit0 << axis));
-  };
-  auto lambda_at = [&](const Loc& c) {
-    return blocks[static_cast<std::size_t>(c.block)]
-        .unknown->lambda[static_cast<std::size_t>(c.index)];
-  };
-  auto value_at = [&](const Loc& c) -> float& {
-    return blocks[static_cast<std::size_t>(c.block)].x[static_cast<std::size_t>(c.index)];
-  };
 
   if (local_stats.terms > 0 && !exact) {
     // 6. The band voxels (those in a kept difference term) with their row of
     // A = diag(W + w) + D^T Lambda D: terms containing v are centred at v (coefficients 1, -2, 1)
     // or at v -+ e_a (v is their outer voxel). Per axis lambda_own, lambda_lo, lambda_hi (0 when
     // the term is dropped) give A_vv = W + w + sum_a 4 lambda_own + lambda_lo + lambda_hi and the
-    // Gauss-Seidel update below. Two passes: count per block, then fill one shared array.
+    // Gauss-Seidel update below.
     ParallelOver(frame_blocks, [&](std::size_t b) {
       SolveBlock& sb = blocks[b];
-      UnknownData& u = *sb.unknown;
-      constexpr int kCells = kPadded * kPadded * kPadded;
+      FrameBlockData& fb = ws.frame[b];
       std::array<std::uint8_t, kCells> flags;
       std::array<float, kCells> lambda;
-      FillPaddedOneLayer(
-          blocks, sb,
-          [](const SolveBlock& n, int i) { return n.flags[static_cast<std::size_t>(i)]; },
-          kUnobserved, flags.data());
+      FillPaddedOneLayer(blocks, sb, flags_of, kUnobserved, flags.data());
       FillPaddedOneLayer(
           blocks, sb,
           [](const SolveBlock& n, int i) {
-            return n.unknown ? n.unknown->lambda[static_cast<std::size_t>(i)] : 0.0f;
+            return n.lambda ? n.lambda[static_cast<std::size_t>(i)] : 0.0f;
           },
           0.0f, lambda.data());
-      std::array<BandVoxel, kVoxels> found;
-      std::size_t count = 0;
-      constexpr int kStride[3] = {kPadded * kPadded, kPadded, 1};
       for (int i = 0; i < kVoxels; ++i) {
         // Clamped voxels are in no kept term (band restriction).
         if ((sb.flags[static_cast<std::size_t>(i)] & (kStateMask | kClamped)) != kUnknown) continue;
         const std::array<int, 3> l = LocalCoords(i);
         const int q = PaddedIndex(l[0], l[1], l[2]);
-        BandVoxel& v = found[count];
-        double diag = u.wsum[static_cast<std::size_t>(i)];
+        BandVoxel v;
+        double diag = fb.wsum[static_cast<std::size_t>(i)];
         bool any = false;
         for (int a = 0; a < 3; ++a) {
           const std::uint8_t bit = static_cast<std::uint8_t>(kTermBit0 << a);
@@ -401,33 +511,28 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
         if (!any) continue;
         v.padded = static_cast<std::uint16_t>(q);
         v.local = static_cast<std::uint16_t>(i);
-        v.rhs = u.rhs[static_cast<std::size_t>(i)];
+        v.rhs = sb.rhs[static_cast<std::size_t>(i)];
         v.inv_diag = static_cast<float>(1.0 / diag);
-        ++count;
+        fb.band.push_back(v);
       }
-      u.band.assign(found.begin(), found.begin() + static_cast<std::ptrdiff_t>(count));
     });
+    for (std::vector<std::size_t>& set : ws.parity) set.clear();
     for (std::size_t b = 0; b < frame_blocks; ++b) {
-      local_stats.band_unknowns += blocks[b].unknown->band.size();
-    }
-
-    std::array<std::vector<std::size_t>, 2> parity;
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
+      local_stats.band_unknowns += ws.frame[b].band.size();
       const openvdb::Coord& o = blocks[b].origin;
       const int p =
           ((o.x() >> kBlockLog2Dim) + (o.y() >> kBlockLog2Dim) + (o.z() >> kBlockLog2Dim)) & 1;
-      if (!blocks[b].unknown->band.empty()) parity[static_cast<std::size_t>(p)].push_back(b);
+      if (!ws.frame[b].band.empty()) ws.parity[static_cast<std::size_t>(p)].push_back(b);
     }
+    const float omega = static_cast<float>(options_.rfusion_relaxation);
     for (int sweep = 0; sweep < options_.rfusion_iterations; ++sweep) {
-      for (const std::vector<std::size_t>& set : parity) {
+      for (const std::vector<std::size_t>& set : ws.parity) {
         ParallelOver(set.size(), [&](std::size_t s) {
           const std::size_t b = set[s];
           SolveBlock& sb = blocks[b];
-          std::array<float, kPadded * kPadded * kPadded> pad;
+          std::array<float, kCells> pad;
           FillPadded(blocks, sb, &pad);
-          constexpr int kStride[3] = {kPadded * kPadded, kPadded, 1};
-          const std::vector<BandVoxel>& band = sb.unknown->band;
-          for (const BandVoxel& v : band) {
+          for (const BandVoxel& v : ws.frame[b].band) {
             const float* c = pad.data() + v.padded;
             float acc = v.rhs;
             for (int a = 0; a < 3; ++a) {
@@ -436,77 +541,15 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
               acc += v.lambda_own[a] * (lo + hi) + v.lambda_lo[a] * (2.0f * lo - c[-2 * st]) +
                      v.lambda_hi[a] * (2.0f * hi - c[2 * st]);
             }
-            pad[v.padded] = acc * v.inv_diag;
+            // Successive over-relaxation; omega = 1 is plain Gauss-Seidel.
+            pad[v.padded] += omega * (acc * v.inv_diag - pad[v.padded]);
           }
-          for (const BandVoxel& v : band) sb.x[v.local] = pad[v.padded];
+          for (const BandVoxel& v : ws.frame[b].band) sb.x[v.local] = pad[v.padded];
         });
       }
     }
   } else if (local_stats.terms > 0) {
-    // 6'. Exact reference: assemble A = diag(W + w) + D^T Lambda D term by term and solve by LDLT.
-    std::vector<std::vector<int>> ids(frame_blocks);
-    int n = 0;
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
-      ids[b].assign(kVoxels, -1);
-      for (int i = 0; i < kVoxels; ++i) {
-        if ((blocks[b].flags[static_cast<std::size_t>(i)] & kStateMask) == kUnknown) {
-          ids[b][static_cast<std::size_t>(i)] = n++;
-        }
-      }
-    }
-    auto id_of = [&](const Loc& c) {
-      return static_cast<std::size_t>(c.block) < frame_blocks
-                 ? ids[static_cast<std::size_t>(c.block)][static_cast<std::size_t>(c.index)]
-                 : -1;
-    };
-    std::vector<Eigen::Triplet<double>> triplets;
-    Eigen::VectorXd rhs(n);
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
-      for (int i = 0; i < kVoxels; ++i) {
-        const int id = ids[b][static_cast<std::size_t>(i)];
-        if (id < 0) continue;
-        triplets.emplace_back(id, id, blocks[b].unknown->wsum[static_cast<std::size_t>(i)]);
-        rhs[id] = blocks[b].unknown->rhs[static_cast<std::size_t>(i)];
-      }
-    }
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
-      for (int i = 0; i < kVoxels; ++i) {
-        const Loc centre{int(b), i};
-        const std::array<int, 3> l = LocalCoords(i);
-        for (int a = 0; a < 3; ++a) {
-          if (!term(centre, a)) continue;
-          const double lam = lambda_at(centre);
-          const std::array<Loc, 3> s = {Step(blocks, int(b), l, a, -1), centre,
-                                        Step(blocks, int(b), l, a, +1)};
-          const std::array<double, 3> c = {1.0, -2.0, 1.0};
-          for (int p = 0; p < 3; ++p) {
-            const int row = id_of(s[static_cast<std::size_t>(p)]);
-            if (row < 0) continue;
-            for (int q = 0; q < 3; ++q) {
-              const double value =
-                  lam * c[static_cast<std::size_t>(p)] * c[static_cast<std::size_t>(q)];
-              const int col = id_of(s[static_cast<std::size_t>(q)]);
-              if (col >= 0) {
-                triplets.emplace_back(row, col, value);
-              } else {
-                rhs[row] -= value * value_at(s[static_cast<std::size_t>(q)]);
-              }
-            }
-          }
-        }
-      }
-    }
-    Eigen::SparseMatrix<double> A(n, n);
-    A.setFromTriplets(triplets.begin(), triplets.end());
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(A);
-    assert(ldlt.info() == Eigen::Success);  // A is symmetric positive definite (W + w > 0)
-    const Eigen::VectorXd x = ldlt.solve(rhs);
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
-      for (int i = 0; i < kVoxels; ++i) {
-        const int id = ids[b][static_cast<std::size_t>(i)];
-        if (id >= 0) blocks[b].x[static_cast<std::size_t>(i)] = static_cast<float>(x[id]);
-      }
-    }
+    SolveExact(ws, frame_blocks);
     local_stats.band_unknowns = 0;  // not separated in the exact solve
   }
 
@@ -519,7 +562,7 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
     for (int i = 0; i < kVoxels; ++i) {
       if ((sb.flags[static_cast<std::size_t>(i)] & kStateMask) != kUnknown) continue;
       D[i] = sb.x[static_cast<std::size_t>(i)];
-      W[i] = std::min(sb.unknown->wsum[static_cast<std::size_t>(i)], max_weight);
+      W[i] = std::min(ws.frame[b].wsum[static_cast<std::size_t>(i)], max_weight);
     }
   });
   internal::StampMetadata(Name(), options_, grid);

@@ -6,12 +6,15 @@
 // the projective scheme, §2). The update solves
 //   min_x  sum_{v in S} W_v (x_v - xbar_v)^2 + w_v (x_v - y_v)^2
 //        + sum_{v in S} lambda_v sum_{a in {x,y,z}} (x_{v-e_a} - 2 x_v + x_{v+e_a})^2,
-// prior xbar = D and W from the grid, lambda_v = lambda0 w_ref / (w_ref + W_v). Neighbours
+// prior xbar = D and W from the grid, lambda_v = s lambda0 w_ref / (w_ref + W_v), where the
+// frame's scale s = min(1, (sigma / (knee voxel))^2) follows its depth noise sigma, estimated from
+// the depth image (mapping/depth_noise.h; knee = rfusion_noise_knee_voxels, 0 = s = 1). Neighbours
 // outside S are constants (their grid values). A difference term is dropped when one of its three
 // voxels is unobserved or clamped (band restriction: |y| or, with W > 0, |xbar| >= 1 - eps inside
 // S; |D| >= 1 - eps outside S). Then W <- min(W + w, W_max).
 //
-// Solver: the frame's blocks are swept rfusion_iterations times with Gauss-Seidel, warm started
+// Solver: the frame's blocks are swept rfusion_iterations times with Gauss-Seidel (over-relaxed by
+// rfusion_relaxation), warm started
 // from the weighted result (W xbar + w y) / (W + w). The stencil reaches two voxels into the
 // face-adjacent blocks, so blocks of equal parity (bx + by + bz even / odd) never share an unknown
 // or a term: each sweep updates the even blocks in parallel (TBB), then the odd ones, which is an
@@ -32,6 +35,8 @@ struct RFusionStats {
   std::size_t unknowns = 0;       ///< |S|: voxels updated by the frame
   std::size_t band_unknowns = 0;  ///< voxels of S touched by a kept difference term
   std::size_t terms = 0;          ///< kept difference terms (centre, axis)
+  double noise_sigma_m = 0.0;     ///< the frame's depth noise estimate (0 when not estimated)
+  double lambda_scale = 1.0;      ///< lambda / (lambda0 w_ref / (w_ref + W)) of this frame
 };
 
 class RFusionIntegrator : public Integrator {

@@ -161,6 +161,7 @@ TEST(RFusionIntegrator, LeavesAPerfectPlaneUntouched) {
   const Camera cam = test::SmallCamera();
   IntegratorOptions o;
   o.rfusion_lambda0 = 2.0;
+  o.rfusion_noise_knee_voxels = 0.0;  // full lambda although the depth is clean
   const TsdfGridOptions go = GridOptions(0.02, 0.08);
   TsdfGrid weighted_grid(go), rfusion_grid(go);
   auto weighted = MakeIntegrator("weighted", o);
@@ -226,6 +227,43 @@ TEST(RFusionIntegrator, LowersTheSurfaceErrorOnNoisyDepth) {
       1e3 * weighted.p90_m, 1e3 * rfusion.p90_m, rfusion.p90_m / weighted.p90_m);
   RecordProperty("mean_ratio", std::to_string(rfusion.mean_m / weighted.mean_m));
   EXPECT_LT(rfusion.mean_m, 0.95 * weighted.mean_m);
+}
+
+TEST(RFusionIntegrator, LambdaFollowsTheDepthNoise) {
+  // 2 cm voxels, knee 0.25 voxels = 5 mm: clean depth switches the regulariser off, 3 cm noise
+  // gets the full lambda0, 2.5 mm noise a quarter of it.
+  const Camera camera{120, 120, 79.5, 59.5, 160, 120};
+  const IntegratorOptions o;
+  RFusionIntegrator rfusion(o);
+  const double sigmas_m[] = {0.0, 0.0025, 0.03};
+  const double want_scale[] = {0.0, 0.25, 1.0};
+  for (int k = 0; k < 3; ++k) {
+    const test::RoomFrames room = NoisyRoom(camera, 1, sigmas_m[k], 21);
+    TsdfGrid grid(GridOptions(0.02, 0.08));
+    RFusionStats stats;
+    rfusion.IntegrateWithStats(room.depth[0], room.camera, room.poses[0], &grid, {}, &stats);
+    std::printf("[ rfusion lambda ] noise %.4f m: estimate %.4f m, lambda scale %.3f\n",
+                sigmas_m[k], stats.noise_sigma_m, stats.lambda_scale);
+    EXPECT_NEAR(stats.lambda_scale, want_scale[k], 0.3 * want_scale[k] + 1e-4);
+    if (sigmas_m[k] > 0) EXPECT_NEAR(stats.noise_sigma_m, sigmas_m[k], 0.15 * sigmas_m[k]);
+  }
+}
+
+TEST(RFusionIntegrator, CleanDepthCostsNothing) {
+  // ALGORITHMS.md §5: on many clean frames regularisation can only cost; with lambda following
+  // the noise, rfusion's mean / p90 error stays within 2 % of weighted (issue target <= 1.02x).
+  const test::RoomFrames room = test::RenderRoom(Camera{120, 120, 79.5, 59.5, 160, 120}, 20);
+  const Mesh gt = synth::BuildRoom(1).GroundTruthMesh();
+  const IntegratorOptions o;
+  const NoisyResult weighted = FuseAndEvaluate("weighted", o, room, gt);
+  const NoisyResult rfusion = FuseAndEvaluate("rfusion", o, room, gt);
+  std::printf(
+      "[ rfusion clean room ] mean weighted %.3f mm, rfusion %.3f mm (ratio %.4f); p90 "
+      "ratio %.4f\n",
+      1e3 * weighted.mean_m, 1e3 * rfusion.mean_m, rfusion.mean_m / weighted.mean_m,
+      rfusion.p90_m / weighted.p90_m);
+  EXPECT_LE(rfusion.mean_m, 1.02 * weighted.mean_m);
+  EXPECT_LE(rfusion.p90_m, 1.02 * weighted.p90_m);
 }
 
 }  // namespace
