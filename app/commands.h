@@ -96,6 +96,23 @@ struct BenchArgs {
 void AddBenchCommand(CLI::App* app, BenchArgs* args);
 int RunBench(const BenchArgs& args);
 
+// `dualgrid bench filters` (app/bench_filters_command.cc): SORF vs the support filter vs TVR on
+// the same labelled synthetic frames. AddBenchFiltersCommand adds `filters` under the existing
+// `bench` (call it after AddBenchCommand).
+struct BenchFiltersArgs {
+  CLI::App* command = nullptr;  ///< set by AddBenchFiltersCommand
+  int frames = 10;
+  double outlier_rate = 0.02;
+  std::string noise = "kinect";  ///< none | kinect | stereo
+  int tvr_iterations = 50;
+  double tvr_tv_weight = 1.0;
+  double tvr_tgv_weight = 2.0;
+  std::string out;
+};
+
+void AddBenchFiltersCommand(CLI::App* app, BenchFiltersArgs* args);
+int RunBenchFilters(const BenchFiltersArgs& args);
+
 struct FuseArgs {
   CLI::App* command = nullptr;  ///< set by AddFuseCommand
   std::string data;

@@ -4,7 +4,10 @@
 
 #include <chrono>
 #include <cstdio>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
 
 #include "app/commands.h"
 #include "app/config.h"
@@ -18,6 +21,8 @@
 #include "mapping/integrator.h"
 #include "mapping/mesh_extraction.h"
 #include "mapping/sorf.h"
+#include "mapping/support_filter.h"
+#include "mapping/tvr_filter.h"
 #include "mapping/tsdf_grid.h"
 
 namespace dg::cli {
@@ -47,7 +52,9 @@ std::vector<ConfigKey> FuseConfigSchema() {
       {"rfusion.iterations", T::kInt, "4", "RFusion Gauss-Seidel sweeps per frame"},
       {"rfusion.clamp_epsilon", T::kDouble, "0.001",
        "RFusion: |D| >= 1 - eps counts as clamped (band)"},
-      {"filter", T::kString, "none", "depth filter before fusion: none | sorf (§6)"},
+      {"filter", T::kString, "none",
+       "depth filters before fusion, applied in order: none, or a comma list of sorf (§6), "
+       "support (§7), tvr (thesis §6.2), e.g. support,tvr"},
       {"sorf.cube_size_m", T::kDouble, "0.08", "SORF cube edge, metres"},
       {"sorf.active_fraction", T::kDouble, "0.07",
        "SORF: share of expected samples that makes a cube active"},
@@ -56,6 +63,19 @@ std::vector<ConfigKey> FuseConfigSchema() {
        "SORF: active neighbours that keep a potential cube"},
       {"sorf.min_component_points", T::kInt, "100",
        "SORF: connected groups with fewer points are dropped"},
+      {"support.min_support_pairs", T::kInt, "41",
+       "support filter t_s: least consistent pairs over the 16 paths (§7)"},
+      {"support.max_relative_step", T::kDouble, "0.02",
+       "support filter: a pair is consistent when |z_a - z_b| <= this * mean depth"},
+      {"tvr.tv_weight", T::kDouble, "1", "TVR alpha1 (first order), in units of the noise sigma"},
+      {"tvr.tgv_weight", T::kDouble, "2", "TVR alpha0 (second order), in units of the noise sigma"},
+      {"tvr.iterations", T::kInt, "50", "TVR primal-dual iterations per frame"},
+      {"tvr.inverse_depth_sigma_per_m", T::kDouble, "0",
+       "TVR noise sigma of 1/z, 1/m; 0 = estimate per frame"},
+      {"tvr.jump_noise_sigmas", T::kDouble, "8",
+       "TVR: a step above this many sigma (and above tvr.jump_relative) is not smoothed"},
+      {"tvr.jump_relative", T::kDouble, "0.05",
+       "TVR: a step above this share of 1/z (and above tvr.jump_noise_sigmas) is not smoothed"},
       {"use_color", T::kBool, "true", "fuse colour when the dataset has it"},
       {"mesh.min_weight", T::kDouble, "0", "voxels with less weight are not meshed"},
       {"frame_stride", T::kInt, "1", "fuse every n-th frame"},
@@ -154,20 +174,50 @@ int RunFuse(const FuseArgs& args) {
   mapping::TsdfGrid grid(grid_options);
   const auto integrator =
       mapping::MakeIntegrator(config.GetString("integrator"), IntegratorOptionsFrom(config));
+  // Depth filters, applied in the order given (docs/mapping.md "Depth filters").
   std::optional<mapping::Sorf> sorf;
+  std::optional<mapping::SupportFilter> support;
+  std::optional<mapping::TvrDenoiser> tvr;
   const std::string filter = config.GetString("filter");
-  if (filter == "sorf") {
-    mapping::SorfOptions so;
-    so.cube_size_m = config.GetDouble("sorf.cube_size_m");
-    so.active_fraction = config.GetDouble("sorf.active_fraction");
-    so.min_points = config.GetInt("sorf.min_points");
-    so.min_active_neighbours = config.GetInt("sorf.min_active_neighbours");
-    so.min_component_points = config.GetInt("sorf.min_component_points");
-    sorf.emplace(so);
-  } else if (filter != "none") {
-    throw InputError(ErrorContext{"", 0, "filter"},
-                     "unknown filter '" + filter + "' (none | sorf)");
+  std::vector<std::string> filters;
+  for (std::size_t b = 0; b <= filter.size();) {
+    std::size_t e = filter.find(',', b);
+    if (e == std::string::npos) e = filter.size();
+    std::string name = filter.substr(b, e - b);
+    name.erase(0, name.find_first_not_of(" \t"));
+    name.erase(name.find_last_not_of(" \t") + 1);
+    b = e + 1;
+    if (name == "none" && filter.find(',') == std::string::npos) break;
+    if (name == "sorf" && !sorf) {
+      mapping::SorfOptions so;
+      so.cube_size_m = config.GetDouble("sorf.cube_size_m");
+      so.active_fraction = config.GetDouble("sorf.active_fraction");
+      so.min_points = config.GetInt("sorf.min_points");
+      so.min_active_neighbours = config.GetInt("sorf.min_active_neighbours");
+      so.min_component_points = config.GetInt("sorf.min_component_points");
+      sorf.emplace(so);
+    } else if (name == "support" && !support) {
+      mapping::SupportFilterOptions so;
+      so.min_support_pairs = config.GetInt("support.min_support_pairs");
+      so.max_relative_step = config.GetDouble("support.max_relative_step");
+      support.emplace(so);
+    } else if (name == "tvr" && !tvr) {
+      mapping::TvrOptions to;
+      to.tv_weight = config.GetDouble("tvr.tv_weight");
+      to.tgv_weight = config.GetDouble("tvr.tgv_weight");
+      to.iterations = config.GetInt("tvr.iterations");
+      to.inverse_depth_sigma_per_m = config.GetDouble("tvr.inverse_depth_sigma_per_m");
+      to.jump_noise_sigmas = config.GetDouble("tvr.jump_noise_sigmas");
+      to.jump_relative = config.GetDouble("tvr.jump_relative");
+      tvr.emplace(to);
+    } else {
+      throw InputError(ErrorContext{"", 0, "filter"},
+                       "unknown or repeated filter '" + name +
+                           "' (none, or a comma list of sorf, support, tvr)");
+    }
+    filters.push_back(name);
   }
+  std::map<std::string, std::size_t> removed_by;
   std::size_t pixels_removed = 0;
   const int stride = config.GetInt("frame_stride");
   const int max_frames = config.GetInt("max_frames");
@@ -191,9 +241,21 @@ int RunFuse(const FuseArgs& args) {
     }
     ++frames_read;
     if (i % static_cast<std::size_t>(stride) != 0) continue;
-    if (sorf) {
+    if (!filters.empty()) {
       ScopedTimer t(&times, "filter");
-      pixels_removed += sorf->FilterDepth(&frame.depth, info.camera, (*poses)[i].T_w_c);
+      for (const std::string& name : filters) {
+        ScopedTimer ft(&times, "filter." + name);
+        std::size_t removed = 0;
+        if (name == "sorf") {
+          removed = sorf->FilterDepth(&frame.depth, info.camera, (*poses)[i].T_w_c);
+        } else if (name == "support") {
+          removed = support->Filter(&frame.depth);
+        } else {
+          tvr->Denoise(&frame.depth);
+        }
+        removed_by[name] += removed;
+        pixels_removed += removed;
+      }
     }
     {
       ScopedTimer t(&times, "integrate");
@@ -245,13 +307,19 @@ int RunFuse(const FuseArgs& args) {
   report["peak_rss_mb"] = PeakRssMb();
   report["wall_s"] =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const nlohmann::json filter_timing =
+      filters.empty() ? nlohmann::json(nullptr) : TimingJson(times.Summary("filter"));
   report["timing_ms"] = {{"read", TimingJson(times.Summary("read"))},
-                         {"filter", sorf ? TimingJson(times.Summary("filter")) : nullptr},
+                         {"filter", filter_timing},
                          {"integrate", TimingJson(times.Summary("integrate"))},
                          {"mesh", TimingJson(times.Summary("mesh"))}};
   report["filter"] = filter;
   report["filter_pixels_removed"] = pixels_removed;
-  if (!sorf)
+  for (const std::string& name : filters) {
+    report["filters"][name] = {{"pixels_removed", removed_by[name]},
+                               {"timing_ms", TimingJson(times.Summary("filter." + name))}};
+  }
+  if (filters.empty())
     report["notes"] = {"timing_ms.filter is null: no depth filter was configured (filter: none)"};
   report["config"] = config.Values();
   WriteJson(args.out + "/report.json", report);

@@ -56,6 +56,8 @@ int main(int argc, char** argv) {
   dg::cli::AddFuseCommand(&app, &fuse_args);
   dg::cli::BenchArgs bench_args;
   dg::cli::AddBenchCommand(&app, &bench_args);
+  dg::cli::BenchFiltersArgs bench_filters_args;
+  dg::cli::AddBenchFiltersCommand(&app, &bench_filters_args);
   dg::cli::ExperimentArgs experiment_args;
   dg::cli::AddExperimentCommand(&app, &experiment_args);
   dg::cli::TrackArgs track_args;
@@ -82,6 +84,7 @@ int main(int argc, char** argv) {
     if (experiment_args.command->parsed()) return dg::cli::RunExperiment(experiment_args);
     if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
+    if (bench_filters_args.command->parsed()) return dg::cli::RunBenchFilters(bench_filters_args);
     if (bench_args.render->parsed() || bench_args.sorf->parsed() ||
         bench_args.integrate->parsed() ||
         std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),

@@ -110,6 +110,71 @@ TEST_F(FuseCli, BadInputIsOneLine) {
   EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
 }
 
+TEST_F(FuseCli, DepthFiltersSupportAndTvrRunInOrderAndAreReported) {
+  // filter: support,tvr (ALGORITHMS.md §7, thesis §6.2) on the clean synthetic room: the support
+  // filter removes little (image borders of thin objects), TVR barely moves clean depth, so the
+  // mesh stays as accurate as without filters.
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " fuse --data " + *dir_ / "room" +
+                           " --voxel-size 0.02 --set max_frames=6 --set filter=support,tvr"
+                           " --set tvr.iterations=20 --out " +
+                           *dir_ / "filters",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json r = Json(*dir_ / "filters/report.json");
+  EXPECT_EQ(r["filter"], "support,tvr");
+  ASSERT_TRUE(r["filters"].contains("support"));
+  ASSERT_TRUE(r["filters"].contains("tvr"));
+  EXPECT_EQ(r["filters"]["tvr"]["pixels_removed"], 0);
+  EXPECT_EQ(r["filters"]["support"]["timing_ms"]["count"], 6);
+  EXPECT_EQ(r["filter_pixels_removed"], r["filters"]["support"]["pixels_removed"]);
+  EXPECT_LT(r["filter_pixels_removed"].get<double>(), 0.01 * 6 * 640 * 480);
+  EXPECT_EQ(r["config"]["tvr.iterations"], "20");
+  ASSERT_EQ(RunCommand(Dualgrid() + " eval surface --no-plots --samples 100000 --gt " +
+                           *dir_ / "room/gt_mesh.ply" + " --mesh " +
+                           *dir_ / "filters/mesh.ply --out " + *dir_ / "eval_filters",
+                       &out),
+            0)
+      << out;
+  EXPECT_LT(Json(*dir_ / "eval_filters/surface.json")["accuracy"]["mean_m"].get<double>(), 0.005);
+}
+
+TEST_F(FuseCli, BadFilterListsAndOptionsAreOneLine) {
+  std::string out;
+  for (const char* bad : {"filter=support,median", "filter=tvr,tvr", "filter=support,",
+                          "support.min_support_pairs=-1", "tvr.tgv_weight=0"}) {
+    const std::string set = bad;
+    const std::string extra = set.rfind("filter=", 0) == 0 ? "" : " --set filter=support,tvr";
+    EXPECT_EQ(RunCommand(Dualgrid() + " fuse --data " + *dir_ / "room" + " --set " + set + extra +
+                             " --out " + *dir_ / "bad_filter",
+                         &out),
+              2)
+        << bad;
+    const std::string key = set.substr(0, set.find('='));
+    EXPECT_THAT(out, HasSubstr(key)) << bad;
+    EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  }
+}
+
+TEST(BenchFiltersCli, ComparesSorfSupportAndTvrOnTheSameFrames) {
+  TempDir dir;
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " bench filters --frames 1 --tvr-iterations 10 --out " +
+                           dir / "filters.json",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json j = Json(dir / "filters.json");
+  for (const char* f : {"sorf", "support"}) {
+    EXPECT_GT(j[f]["outlier_recall"].get<double>(), 0.8) << f;
+    EXPECT_LT(j[f]["inlier_loss"].get<double>(), 0.05) << f;
+    EXPECT_GT(j[f]["median_cpu_ms"].get<double>(), 0.0) << f;
+  }
+  EXPECT_LT(j["tvr"]["rms_smooth_after_m"].get<double>(),
+            j["tvr"]["rms_smooth_before_m"].get<double>());
+}
+
 TEST(FuseCliRealData, StereoDatasetWithoutDepthIsRefused) {
   DG_REQUIRE_DATA(kitti, "kitti-06-stereo-51");
   TempDir dir;
