@@ -245,7 +245,9 @@ TEST(RFusionIntegrator, LambdaFollowsTheDepthNoise) {
     std::printf("[ rfusion lambda ] noise %.4f m: estimate %.4f m, lambda scale %.3f\n",
                 sigmas_m[k], stats.noise_sigma_m, stats.lambda_scale);
     EXPECT_NEAR(stats.lambda_scale, want_scale[k], 0.3 * want_scale[k] + 1e-4);
-    if (sigmas_m[k] > 0) EXPECT_NEAR(stats.noise_sigma_m, sigmas_m[k], 0.15 * sigmas_m[k]);
+    if (sigmas_m[k] > 0) {
+      EXPECT_NEAR(stats.noise_sigma_m, sigmas_m[k], 0.15 * sigmas_m[k]);
+    }
   }
 }
 
