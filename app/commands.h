@@ -131,7 +131,7 @@ void AddFuseCommand(CLI::App* app, FuseArgs* args);
 int RunFuse(const FuseArgs& args);
 
 // `dualgrid experiment convergence|farsighted|noise-room` (app/experiment_*.cc,
-// docs/experiments.md). A value of 0 for voxel or truncation sizes means the experiment's default.
+// docs/experiments.md). Defaults are the settings the docs report.
 struct ConvergenceArgs {
   std::string out;
   int instances = 200;                         ///< noisy instances fused, 1..N

@@ -253,7 +253,7 @@ int RunConvergence(const ConvergenceArgs& args) {
       {"image", {{"width", width}, {"height", args.rows}, {"fx", fx}}},
       {"probes", probes.size()},
       {"seed", args.seed},
-      {"integrator_options", "IntegratorOptions defaults"},
+      {"integrator_options", mapping::DescribeOptions(mapping::IntegratorOptions{})},
   };
   std::printf(
       "convergence: %d instances, sigma = %.2f voxels (%.1f mm), tau = %.1f mm, mu = %.1f "

@@ -226,15 +226,17 @@ int RunFarsighted(const FarsightedArgs& args) {
   std::printf("zero crossing vs the wall, voxels (+ = beyond the wall):\n");
   std::printf("%-12s %-10s %12s %8s %10s %10s %8s %7s\n", "scenario", "fused", "mean_signed", "std",
               "mean_abs", "p90_abs", "centre", "found");
-  nlohmann::json summary = {{"range_m", args.range_m},
-                            {"angle_deg", args.angle_deg},
-                            {"voxel_size_m", tau},
-                            {"truncation_m", mu},
-                            {"bias_voxels", args.bias_voxels},
-                            {"sigma_z_centre_m", sigma_centre_m},
-                            {"stereo_sigma_px", args.stereo_sigma_px},
-                            {"stereo_baseline_m", args.stereo_baseline_m},
-                            {"seed", args.seed}};
+  nlohmann::json summary = {
+      {"range_m", args.range_m},
+      {"angle_deg", args.angle_deg},
+      {"voxel_size_m", tau},
+      {"truncation_m", mu},
+      {"bias_voxels", args.bias_voxels},
+      {"sigma_z_centre_m", sigma_centre_m},
+      {"stereo_sigma_px", args.stereo_sigma_px},
+      {"stereo_baseline_m", args.stereo_baseline_m},
+      {"seed", args.seed},
+      {"integrator_options", mapping::DescribeOptions(mapping::IntegratorOptions{})}};
   for (const Row& r : rows) {
     const Landing& l = r.landing;
     std::printf("%-12s %-10s %12.3f %8.3f %10.3f %10.3f %8.3f %7.3f\n", r.scenario.c_str(),

@@ -309,6 +309,7 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
        {"stereo_sigma_px", stereo_sigma_px},
        {"stereo_baseline_m", args.stereo_baseline_m},
        {"seed", args.seed},
+       {"integrator_options", mapping::DescribeOptions(mapping::IntegratorOptions{})},
        {"stereo_sigma_voxels", {{"p10", stereo_p10}, {"median", stereo_p50}, {"p90", stereo_p90}}},
        {"rows", summary_rows}});
   return kExitOk;

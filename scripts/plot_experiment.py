@@ -55,9 +55,14 @@ def farsighted(plt, out_dir):
     for ax, s in zip(axes, scenarios):
         sub = [r for r in rows if r["scenario"] == s]
         x = [float(r["x_m"]) for r in sub]
+        fused = 0
         for c in columns:
             y = [float(r[c]) if r[c] not in ("", "nan", "-nan") else float("nan") for r in sub]
-            style = ":" if c.endswith("_alone") else "-"
+            if c.endswith("_alone"):
+                style = ":"
+            else:
+                style = "--" if fused % 2 else "-"  # rls (alpha = 1) lies on weighted
+                fused += 1
             ax.plot(x, y, style, label=c, lw=1.2)
         ax.axhline(0.0, color="black", lw=0.8)
         ax.set_title(s.replace("_", " "))
