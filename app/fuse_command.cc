@@ -30,7 +30,7 @@ namespace dg::cli {
 std::vector<ConfigKey> FuseConfigSchema() {
   using T = ConfigType;
   return {
-      {"integrator", T::kString, "weighted", "weighted | rls | rfusion (ALGORITHMS.md §3-§5)"},
+      {"integrator", T::kString, "rfusion", "weighted | rls | rfusion (ALGORITHMS.md §3-§5)"},
       {"voxel_size_m", T::kDouble, "0.02", "voxel edge, metres"},
       {"truncation_m", T::kDouble, "0", "truncation distance mu, metres; 0 = 4 voxels"},
       {"truncation", T::kString, "linear", "linear | logistic (ALGORITHMS.md §2)"},
@@ -50,6 +50,9 @@ std::vector<ConfigKey> FuseConfigSchema() {
       {"rfusion.reference_weight", T::kDouble, "2",
        "RFusion w_ref of lambda = lambda0 w_ref / (w_ref + W)"},
       {"rfusion.iterations", T::kInt, "4", "RFusion Gauss-Seidel sweeps per frame"},
+      {"rfusion.relaxation", T::kDouble, "1.3", "RFusion over-relaxation omega in (0, 2); 1 = GS"},
+      {"rfusion.noise_knee_voxels", T::kDouble, "0.25",
+       "RFusion: depth noise (voxels) that gets the full lambda0; less noise, less lambda; 0 = off"},
       {"rfusion.clamp_epsilon", T::kDouble, "0.001",
        "RFusion: |D| >= 1 - eps counts as clamped (band)"},
       {"filter", T::kString, "none",
@@ -129,6 +132,8 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   o.rfusion_lambda0 = c.GetDouble("rfusion.lambda0");
   o.rfusion_reference_weight = c.GetDouble("rfusion.reference_weight");
   o.rfusion_iterations = c.GetInt("rfusion.iterations");
+  o.rfusion_relaxation = c.GetDouble("rfusion.relaxation");
+  o.rfusion_noise_knee_voxels = c.GetDouble("rfusion.noise_knee_voxels");
   o.rfusion_clamp_epsilon = c.GetDouble("rfusion.clamp_epsilon");
   return o;
 }

@@ -49,7 +49,7 @@ TEST_F(FuseCli, SyntheticRoomMeshIsAccurateAndTheReportComplete) {
   const nlohmann::json r = Json(*dir_ / "fused/report.json");
   EXPECT_EQ(r["frames_read"], 20);
   EXPECT_EQ(r["frames_fused"], 20);
-  EXPECT_EQ(r["integrator"], "weighted");
+  EXPECT_EQ(r["integrator"], "rfusion") << "the default";
   EXPECT_DOUBLE_EQ(r["voxel_size_m"].get<double>(), 0.02);
   EXPECT_DOUBLE_EQ(r["truncation_m"].get<double>(), 0.08);
   EXPECT_GT(r["voxels"].get<double>(), 1e5);
