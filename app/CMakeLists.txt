@@ -5,7 +5,7 @@ dg_add_library(pipeline
   PUBLIC_DEPS dg::core
   PRIVATE_DEPS yaml-cpp)
 
-add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc eval_command.cc experiment_command.cc
+add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc bench_tracking_command.cc eval_command.cc experiment_command.cc
                         experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc
                         fuse_command.cc info_command.cc plots.cc synth_command.cc track_command.cc)
 target_link_libraries(dualgrid PRIVATE dg_defaults dg::pipeline dg::io dg::tracking dg::mapping dg::eval CLI11::CLI11

@@ -88,11 +88,9 @@ void AddBenchCommand(CLI::App* app, BenchArgs* args) {
                    "Output folder: bench_mapping.json, the frame and cloud files, meshes")
       ->capture_default_str();
   args->mapping = mapping;
-  // main() routes every entry of `stubs` to RunBench; `mapping` is one of them.
+  // main() routes every entry of `stubs` to RunBench; `mapping` is one of them. `bench tracking`
+  // is app/bench_tracking_command.cc.
   args->stubs.push_back(mapping);
-  CLI::App* stub = bench->add_subcommand("tracking", "[not implemented yet] tracking");
-  stub->allow_extras();
-  args->stubs.push_back(stub);
 }
 
 namespace {

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "app/bench_tracking_command.h"
 #include "app/commands.h"
 #include "core/error.h"
 
@@ -58,6 +59,8 @@ int main(int argc, char** argv) {
   dg::cli::AddBenchCommand(&app, &bench_args);
   dg::cli::BenchFiltersArgs bench_filters_args;
   dg::cli::AddBenchFiltersCommand(&app, &bench_filters_args);
+  dg::cli::BenchTrackingArgs bench_tracking_args;
+  dg::cli::AddBenchTrackingCommand(&app, &bench_tracking_args);
   dg::cli::ExperimentArgs experiment_args;
   dg::cli::AddExperimentCommand(&app, &experiment_args);
   dg::cli::TrackArgs track_args;
@@ -85,6 +88,7 @@ int main(int argc, char** argv) {
     if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_filters_args.command->parsed()) return dg::cli::RunBenchFilters(bench_filters_args);
+    if (bench_tracking_args.command->parsed()) return dg::cli::RunBenchTracking(bench_tracking_args);
     if (bench_args.render->parsed() || bench_args.sorf->parsed() ||
         bench_args.integrate->parsed() ||
         std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "app/bench_tracking_command.h"
 #include "app/commands.h"
 #include "app/config.h"
 #include "core/error.h"
@@ -131,6 +132,16 @@ nlohmann::json TimingJson(const TimingSummary& s) {
 }
 
 }  // namespace
+
+tracking::TrackerOptions LoadTrackerOptions(const std::string& config_file,
+                                            const std::vector<std::string>& sets,
+                                            std::map<std::string, std::string>* values) {
+  Config config(TrackConfigSchema());
+  if (!config_file.empty()) config.LoadFile(config_file);
+  for (const std::string& s : sets) config.Set(s);
+  if (values) *values = config.Values();
+  return TrackerOptionsFrom(config);
+}
 
 void AddTrackCommand(CLI::App* app, TrackArgs* args) {
   CLI::App* sub =
