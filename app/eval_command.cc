@@ -6,6 +6,7 @@
 #include "eval/reports.h"
 #include "eval/surface_eval.h"
 #include "eval/trajectory_eval.h"
+#include "io/dataset_reader.h"
 #include "io/ply.h"
 #include "io/trajectory_io.h"
 
@@ -73,6 +74,9 @@ int RunEval(const EvalArgs& args) {
   gt_options.format = est_options.format = ParseTrajectoryFormat(args.format);
   gt_options.times_path = args.gt_times;
   gt_options.drop_duplicate_timestamps = est_options.drop_duplicate_timestamps = true;
+  // The readers' tolerance: real pose files (7-Scenes: |R^T R - I| up to ~5e-4) are rounded to a
+  // few decimals, and a trajectory the dataset reader accepts must evaluate too.
+  gt_options.rotation_tolerance = est_options.rotation_tolerance = kDatasetRotationTolerance;
   est_options.times_path = args.est_times;
   TrajectoryFileInfo gt_info, est_info;
   const Trajectory gt = ReadTrajectory(args.gt, gt_options, &gt_info);
