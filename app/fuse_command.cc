@@ -52,7 +52,9 @@ std::vector<ConfigKey> FuseConfigSchema() {
       {"rfusion.iterations", T::kInt, "4", "RFusion Gauss-Seidel sweeps per frame"},
       {"rfusion.relaxation", T::kDouble, "1.3", "RFusion over-relaxation omega in (0, 2); 1 = GS"},
       {"rfusion.noise_knee_voxels", T::kDouble, "0.25",
-       "RFusion: depth noise (voxels) that gets the full lambda0; less noise, less lambda; 0 = off"},
+       "RFusion: depth noise (voxels) that gets lambda0; lambda scales with noise^2; 0 = off"},
+      {"rfusion.max_lambda_scale", T::kDouble, "1",
+       "RFusion: upper bound (>= 1) of that noise scale of lambda0"},
       {"rfusion.clamp_epsilon", T::kDouble, "0.001",
        "RFusion: |D| >= 1 - eps counts as clamped (band)"},
       {"filter", T::kString, "none",
@@ -134,6 +136,7 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   o.rfusion_iterations = c.GetInt("rfusion.iterations");
   o.rfusion_relaxation = c.GetDouble("rfusion.relaxation");
   o.rfusion_noise_knee_voxels = c.GetDouble("rfusion.noise_knee_voxels");
+  o.rfusion_max_lambda_scale = c.GetDouble("rfusion.max_lambda_scale");
   o.rfusion_clamp_epsilon = c.GetDouble("rfusion.clamp_epsilon");
   return o;
 }

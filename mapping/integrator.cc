@@ -67,6 +67,9 @@ void IntegratorOptions::Check() const {
   if (!std::isfinite(rfusion_noise_knee_voxels) || rfusion_noise_knee_voxels < 0.0) {
     Fail("rfusion_noise_knee_voxels", "finite and >= 0", rfusion_noise_knee_voxels);
   }
+  if (!std::isfinite(rfusion_max_lambda_scale) || rfusion_max_lambda_scale < 1.0) {
+    Fail("rfusion_max_lambda_scale", "finite and >= 1", rfusion_max_lambda_scale);
+  }
   positive("rfusion_reference_weight", rfusion_reference_weight, "(units of W)");
   if (rfusion_iterations < 1) {
     Fail("rfusion_iterations", ">= 1", static_cast<double>(rfusion_iterations));
@@ -137,6 +140,7 @@ std::string DescribeOptions(const IntegratorOptions& o) {
   add("rls_reset_weight", Num(o.rls_reset_weight));
   add("rfusion_lambda0", Num(o.rfusion_lambda0));
   add("rfusion_noise_knee_voxels", Num(o.rfusion_noise_knee_voxels));
+  add("rfusion_max_lambda_scale", Num(o.rfusion_max_lambda_scale));
   add("rfusion_reference_weight", Num(o.rfusion_reference_weight));
   add("rfusion_iterations", std::to_string(o.rfusion_iterations));
   add("rfusion_relaxation", Num(o.rfusion_relaxation));

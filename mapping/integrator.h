@@ -62,11 +62,14 @@ struct IntegratorOptions {
   /// units of the measurement weight w (a term of lambda 1 counts like one measurement of
   /// weight 1); 0 = no regularisation (then rfusion equals weighted).
   double rfusion_lambda0 = 1.0;
-  /// lambda follows the frame's depth noise: lambda0 is scaled by min(1, (sigma / (knee *
-  /// voxel))^2), sigma the frame's noise estimated from its depth image (mapping/depth_noise.h),
-  /// so clean depth is fused as by `weighted` and noise of `knee` voxels or more gets lambda0.
-  /// Voxels (>= 0); 0 = no scaling (lambda0 on every frame).
+  /// lambda follows the frame's depth noise: lambda0 is scaled by min(max_lambda_scale,
+  /// (sigma / (knee * voxel))^2), sigma the frame's noise estimated from its depth image
+  /// (mapping/depth_noise.h), so clean depth is fused as by `weighted` and noise of `knee`
+  /// voxels gets lambda0. Voxels (>= 0); 0 = no scaling (lambda0 on every frame).
   double rfusion_noise_knee_voxels = 0.25;
+  /// Upper bound of that scale (>= 1): noise of knee * sqrt(max) voxels or more gets
+  /// max * lambda0.
+  double rfusion_max_lambda_scale = 1.0;
   /// w_ref (> 0), units of W: lambda_v = lambda0 w_ref / (w_ref + W_v) fades as the voxel's
   /// accumulated weight W_v grows (half of lambda0 at W_v = w_ref).
   double rfusion_reference_weight = 2.0;

@@ -346,7 +346,7 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
     local_stats.noise_sigma_m = EstimateDepthNoise(depth_m, noise_options).sigma_m;
     const double ratio =
         local_stats.noise_sigma_m / (options_.rfusion_noise_knee_voxels * grid->voxel_size_m());
-    local_stats.lambda_scale = std::min(1.0, ratio * ratio);
+    local_stats.lambda_scale = std::min(options_.rfusion_max_lambda_scale, ratio * ratio);
   }
   const float lambda0 = static_cast<float>(options_.rfusion_lambda0 * local_stats.lambda_scale);
   const float w_ref = static_cast<float>(options_.rfusion_reference_weight);

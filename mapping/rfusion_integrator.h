@@ -7,11 +7,11 @@
 //   min_x  sum_{v in S} W_v (x_v - xbar_v)^2 + w_v (x_v - y_v)^2
 //        + sum_{v in S} lambda_v sum_{a in {x,y,z}} (x_{v-e_a} - 2 x_v + x_{v+e_a})^2,
 // prior xbar = D and W from the grid, lambda_v = s lambda0 w_ref / (w_ref + W_v), where the
-// frame's scale s = min(1, (sigma / (knee voxel))^2) follows its depth noise sigma, estimated from
-// the depth image (mapping/depth_noise.h; knee = rfusion_noise_knee_voxels, 0 = s = 1). Neighbours
-// outside S are constants (their grid values). A difference term is dropped when one of its three
-// voxels is unobserved or clamped (band restriction: |y| or, with W > 0, |xbar| >= 1 - eps inside
-// S; |D| >= 1 - eps outside S). Then W <- min(W + w, W_max).
+// frame's scale s = min(s_max, (sigma / (knee voxel))^2) follows its depth noise sigma, estimated
+// from the depth image (mapping/depth_noise.h; knee = rfusion_noise_knee_voxels, 0 = s = 1).
+// Neighbours outside S are constants (their grid values). A difference term is dropped when one of
+// its three voxels is unobserved or clamped (band restriction: |y| or, with W > 0, |xbar| >= 1 -
+// eps inside S; |D| >= 1 - eps outside S). Then W <- min(W + w, W_max).
 //
 // Solver: the frame's blocks are swept rfusion_iterations times with Gauss-Seidel (over-relaxed by
 // rfusion_relaxation), warm started

@@ -123,6 +123,7 @@ TEST(RFusionIntegrator, BlockSolverMatchesTheExactReference) {
   const test::RoomFrames room = NoisyRoom(test::SmallCamera(), 3, 0.06, 7);
   IntegratorOptions o;
   o.rfusion_lambda0 = 1.0;
+  o.rfusion_noise_knee_voxels = 0.0;  // the solver at a fixed lambda, not the noise schedule
   constexpr int kSweeps = 60;
   o.rfusion_iterations = kSweeps;
   RFusionIntegrator rfusion(o);
@@ -230,8 +231,9 @@ TEST(RFusionIntegrator, LowersTheSurfaceErrorOnNoisyDepth) {
 }
 
 TEST(RFusionIntegrator, LambdaFollowsTheDepthNoise) {
-  // 2 cm voxels, knee 0.25 voxels = 5 mm: clean depth switches the regulariser off, 3 cm noise
-  // gets the full lambda0, 2.5 mm noise a quarter of it.
+  // 2 cm voxels, knee 0.25 voxels = 5 mm: clean depth switches the regulariser off, 2.5 mm
+  // noise gets a quarter of lambda0, 3 cm noise (36x by the square law) the cap, lambda0; with
+  // the cap raised to 10, 10 lambda0.
   const Camera camera{120, 120, 79.5, 59.5, 160, 120};
   const IntegratorOptions o;
   RFusionIntegrator rfusion(o);
@@ -245,6 +247,13 @@ TEST(RFusionIntegrator, LambdaFollowsTheDepthNoise) {
     std::printf("[ rfusion lambda ] noise %.4f m: estimate %.4f m, lambda scale %.3f\n",
                 sigmas_m[k], stats.noise_sigma_m, stats.lambda_scale);
     EXPECT_NEAR(stats.lambda_scale, want_scale[k], 0.3 * want_scale[k] + 1e-4);
+    IntegratorOptions raised = o;
+    raised.rfusion_max_lambda_scale = 10.0;
+    TsdfGrid grid10(GridOptions(0.02, 0.08));
+    RFusionStats stats10;
+    RFusionIntegrator(raised).IntegrateWithStats(room.depth[0], room.camera, room.poses[0], &grid10,
+                                                 {}, &stats10);
+    EXPECT_NEAR(stats10.lambda_scale, k == 2 ? 10.0 : want_scale[k], 0.3 * want_scale[k] + 1e-4);
     if (sigmas_m[k] > 0) {
       EXPECT_NEAR(stats.noise_sigma_m, sigmas_m[k], 0.15 * sigmas_m[k]);
     }
