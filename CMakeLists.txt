@@ -11,6 +11,7 @@ option(DG_WERROR "Treat compiler warnings as errors" OFF)
 option(DG_ASAN "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(DG_TSAN "Build with ThreadSanitizer" OFF)
 option(DG_BENCH "Build benchmarks and optional peer comparisons (Open3D, PCL)" OFF)
+option(DG_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; docs/reliability.md)" OFF)
 set(DG_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH
     "Folder with the real datasets (kitti-06-stereo-51, 7scenes-redkitchen-500, ...); tests skip when absent")
 
@@ -24,6 +25,20 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 find_program(DG_CCACHE ccache)
 if(DG_CCACHE)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${DG_CCACHE})
+endif()
+
+# libFuzzer: coverage instrumentation + ASan/UBSan on every library; tests/fuzz adds the main.
+if(DG_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DG_FUZZ needs clang: -DCMAKE_CXX_COMPILER=clang++-14 "
+                        "-DCMAKE_C_COMPILER=clang-14 (scripts/install-deps.sh --fuzz)")
+  endif()
+  if(DG_ASAN OR DG_TSAN)
+    message(FATAL_ERROR "DG_FUZZ already enables ASan + UBSan; leave DG_ASAN / DG_TSAN off")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
@@ -43,4 +58,7 @@ endif()
 if(DG_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(DG_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -1,0 +1,2 @@
+integrator: "weighted"
+voxel_size_m: 2e-2
