@@ -40,6 +40,7 @@ void BaOptions::Check() const {
   if (!(min_depth_m > 0.0)) fail("ba.min_depth_m", "must be > 0");
   if (!(chi2_stereo > 0.0)) fail("ba.chi2_stereo", "must be > 0");
   if (!(chi2_mono > 0.0)) fail("ba.chi2_mono", "must be > 0");
+  if (outlier_rounds < 0) fail("ba.outlier_rounds", "must be >= 0");
   if (num_threads < 1) fail("ba.num_threads", "must be >= 1");
 }
 
@@ -146,6 +147,7 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.enable_fast_removal = options_.outlier_rounds > 0;
   ceres::Problem ceres_problem(problem_options);
   std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
   std::unique_ptr<ceres::LossFunction> loss;
@@ -153,7 +155,10 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
 
   std::vector<char> kf_used(num_kf, 0), lm_used(num_lm, 0);
   std::vector<Obs> used;
+  std::vector<ceres::ResidualBlockId> residual_ids;
+  std::vector<ceres::ResidualBlockId> block_residuals;
   used.reserve(obs.size());
+  residual_ids.reserve(obs.size());
   const PinholeParams& cam = problem->camera;
   for (const Obs& ob : obs) {
     if (!lm_active[ob.lm]) continue;
@@ -179,7 +184,8 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
         std::isfinite(o.u_right)
             ? StereoReprojectionCost::Create(o.u, o.v, o.u_right, cam, inv_sigma)
             : MonoReprojectionCost::Create(o.u, o.v, cam, inv_sigma);
-    ceres_problem.AddResidualBlock(cost, loss.get(), poses[ob.kf].data(), points[ob.lm].data());
+    residual_ids.push_back(ceres_problem.AddResidualBlock(cost, loss.get(), poses[ob.kf].data(),
+                                                          points[ob.lm].data()));
     used.push_back(ob);
   }
   summary.observations = static_cast<int>(used.size());
@@ -244,6 +250,41 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
   ceres::Solver::Summary ceres_summary;
   ceres::Solve(solver_options, &ceres_problem, &ceres_summary);
   internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+
+  // Rejection rounds (ORB-SLAM2's local BA): drop observations above the chi-square bound at the
+  // solution and solve again from it. A block left without residuals is held constant.
+  std::vector<char> rejected(used.size(), 0);
+  for (int round = 0; round < options_.outlier_rounds && summary.usable; ++round) {
+    int dropped = 0;
+    for (std::size_t u = 0; u < used.size(); ++u) {
+      if (rejected[u]) continue;
+      const BaObservation& o = problem->observations[used[u].index];
+      double chi2 = 0.0;
+      const bool ok = Chi2(o, cam, poses[used[u].kf].data(), points[used[u].lm].data(), &chi2);
+      const double bound = std::isfinite(o.u_right) ? options_.chi2_stereo : options_.chi2_mono;
+      if (ok && chi2 <= bound) continue;
+      rejected[u] = 1;
+      ++dropped;
+      ceres_problem.RemoveResidualBlock(residual_ids[u]);
+      for (double* block : {poses[used[u].kf].data(), points[used[u].lm].data()}) {
+        ceres_problem.GetResidualBlocksForParameterBlock(block, &block_residuals);
+        if (block_residuals.empty()) ceres_problem.SetParameterBlockConstant(block);
+      }
+    }
+    summary.observations_rejected += dropped;
+    if (dropped == 0 || ceres_problem.NumResidualBlocks() == 0) break;
+    const double first_initial_cost = summary.initial_cost;
+    const int iterations = summary.iterations;
+    const double solver_ms = summary.solver_ms, linear_ms = summary.linear_solver_ms,
+                 jacobian_ms = summary.jacobian_ms;
+    ceres::Solve(solver_options, &ceres_problem, &ceres_summary);
+    internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+    summary.initial_cost = first_initial_cost;  // over every observation; final: the inliers
+    summary.iterations += iterations;
+    summary.solver_ms += solver_ms;
+    summary.linear_solver_ms += linear_ms;
+    summary.jacobian_ms += jacobian_ms;
+  }
 
   // Outliers at the state that is kept (the solution when usable, else the input).
   for (const Obs& ob : used) {

@@ -9,8 +9,10 @@
 // reprojection residual (optimization/reprojection_cost.h); Ceres SPARSE_SCHUR with SuiteSparse,
 // landmarks eliminated first. Local BA: the newest `local_window_keyframes` keyframes and the
 // landmarks they observe are free, keyframes outside the window that observe those landmarks are
-// fixed (ORB-SLAM's local BA). Gauge: keyframes flagged `fixed` stay; when no keyframe taking
-// part is fixed, the oldest one (lowest id) is held constant (6 dof; stereo fixes the scale).
+// fixed (ORB-SLAM's local BA); after the solve, `outlier_rounds` times, observations above the
+// chi-square bound are removed and the solve repeated from its solution. Gauge: keyframes flagged
+// `fixed` stay; when no keyframe taking part is fixed, the oldest one (lowest id) is held constant
+// (6 dof; stereo fixes the scale).
 
 #include <Eigen/Core>
 #include <atomic>
@@ -67,9 +69,11 @@ struct BaOptions {
   double max_solver_time_s = 0.0;
   /// Observations whose point lies closer than this in the camera (z) are left out, metres.
   double min_depth_m = 0.05;
-  /// After the solve, residuals above these chi-square bounds are counted as outliers (95 %).
+  /// After the solve, residuals above these chi-square bounds are outliers (95 %, 3 / 2 dof).
   double chi2_stereo = 7.815;
   double chi2_mono = 5.991;
+  /// Rounds of (remove the outliers, solve again from the solution); 0 = Huber only.
+  int outlier_rounds = 1;
   /// Compute the 6x6 covariance of each free keyframe (ceres::Covariance, SPARSE_QR).
   bool compute_covariance = false;
   int num_threads = 1;
@@ -87,11 +91,12 @@ struct KeyframeCovariance {
 
 struct BaSummary : SolverSummary {
   int keyframes_free = 0;
-  int keyframes_fixed = 0;       ///< taking part but constant (flagged, outside the window, gauge)
-  int landmarks = 0;             ///< landmarks taking part (free or fixed)
-  int observations = 0;          ///< residual blocks
-  int observations_skipped = 0;  ///< behind the camera / not finite at the start, or unknown ids
-  int outliers = 0;              ///< above the chi-square bound after the solve
+  int keyframes_fixed = 0;        ///< taking part but constant (flagged, outside the window, gauge)
+  int landmarks = 0;              ///< landmarks taking part (free or fixed)
+  int observations = 0;           ///< residual blocks
+  int observations_skipped = 0;   ///< behind the camera / not finite at the start, or unknown ids
+  int outliers = 0;               ///< above the chi-square bound at the final state
+  int observations_rejected = 0;  ///< removed by the rejection rounds (outlier_rounds)
   bool covariance_ok = false;
   double covariance_ms = 0.0;
 };

@@ -206,7 +206,7 @@ TEST(OptimizationBa, GlobalBaRecoversPerturbedPosesAndReducesTheCost) {
   EXPECT_LT(m.outliers, 0.06 * m.observations);  // chi-square 95 %: about 5 % by chance
 }
 
-TEST(OptimizationBa, HuberLossHandlesGrossOutliers) {
+TEST(OptimizationBa, HuberLossAndRejectionHandleGrossOutliers) {
   const Scene s = MakeStreet(15, 1200, 1.0, 3);
   NoiseSpec noise;
   noise.pose_sigma_m = 0.05;
@@ -214,22 +214,39 @@ TEST(OptimizationBa, HuberLossHandlesGrossOutliers) {
   noise.point_sigma_m = 0.1;
   noise.outlier_share = 0.10;
   const BaProblem input = MakeProblem(s, noise, 4);
-  BaProblem robust = input, plain = input;
+  // Default: Huber + one rejection round; Huber only; plain least squares (no loss, no rounds).
+  BaProblem robust = input, huber_only = input, plain = input;
   const BaResult rr = BundleAdjuster(BaOptions()).Solve(&robust);
-  BaOptions no_loss;
+  BaOptions huber;
+  huber.outlier_rounds = 0;
+  const BaResult rh = BundleAdjuster(huber).Solve(&huber_only);
+  BaOptions no_loss = huber;
   no_loss.huber_delta = 0.0;
   const BaResult rp = BundleAdjuster(no_loss).Solve(&plain);
-  const PoseErrors er = Errors(robust, s), ep = Errors(plain, s);
+  const PoseErrors er = Errors(robust, s), eh = Errors(huber_only, s), ep = Errors(plain, s);
+  int corrupted = 0;
+  const PinholeParams cam = Cam();
+  for (const BaObservation& o : input.observations) {
+    const Eigen::Vector3d q = s.T_w_c[static_cast<std::size_t>(o.keyframe.value())].inverse() *
+                              s.points[static_cast<std::size_t>(o.landmark.value())];
+    const Eigen::Vector2d uv(cam.fx * q.x() / q.z() + cam.cx, cam.fy * q.y() / q.z() + cam.cy);
+    if ((uv - Eigen::Vector2d(o.u, o.v)).norm() > 10.0) ++corrupted;
+  }
   std::printf(
-      "[ figure ] 10 %% gross outliers: Huber pose RMS %.4f m (max rot %.4f deg), "
-      "plain least squares %.4f m (%.4f deg); outliers flagged %d of %d\n",
-      er.rms_m, er.max_rad * 180.0 / M_PI, ep.rms_m, ep.max_rad * 180.0 / M_PI, rr.summary.outliers,
-      rr.summary.observations);
+      "[ figure ] 10 %% gross outliers (%d of %d obs): pose RMS Huber + rejection %.4f m "
+      "(max rot %.4f deg, %d rejected), Huber only %.4f m (%.4f deg), plain least squares "
+      "%.4f m (%.4f deg)\n",
+      corrupted, rr.summary.observations, er.rms_m, er.max_rad * 180.0 / M_PI,
+      rr.summary.observations_rejected, eh.rms_m, eh.max_rad * 180.0 / M_PI, ep.rms_m,
+      ep.max_rad * 180.0 / M_PI);
   ASSERT_TRUE(rr.summary.usable);
-  EXPECT_LT(er.rms_m, 0.03);  // measured 2.2 cm; plain least squares 7.9 cm
-  EXPECT_LT(er.rms_m, 0.5 * ep.rms_m);
-  EXPECT_GT(rr.summary.outliers, 0.09 * rr.summary.observations);
-  EXPECT_LT(rr.summary.outliers, 0.17 * rr.summary.observations);
+  ASSERT_TRUE(rh.summary.usable);
+  EXPECT_LT(eh.rms_m, 0.03);  // measured 2.2 cm; plain least squares 7.9 cm
+  EXPECT_LT(eh.rms_m, 0.5 * ep.rms_m);
+  EXPECT_LT(er.rms_m, eh.rms_m);
+  // Rejected: the corrupted ones plus about 5 % chance outliers of the chi-square test.
+  EXPECT_GT(rr.summary.observations_rejected, 0.9 * corrupted);
+  EXPECT_LT(rr.summary.observations_rejected, corrupted + 0.08 * rr.summary.observations);
 }
 
 TEST(OptimizationBa, LocalWindowMovesOnlyTheWindowAndFlaggedKeyframesStay) {
@@ -334,6 +351,7 @@ TEST(OptimizationBa, KeyframeCovarianceMatchesTheMonteCarloSpread) {
   const std::size_t probe = 5;  // the last keyframe: the largest uncertainty w.r.t. the gauge
   BaOptions options;
   options.huber_delta = 0.0;  // Gaussian noise: plain least squares, the covariance's model
+  options.outlier_rounds = 0;
   options.compute_covariance = true;
   Matrix6d reported = Matrix6d::Zero();
   std::vector<Vector6d> errors;
