@@ -52,6 +52,8 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
       I("features.fast_threshold", &o->features.fast_threshold, "FAST threshold, grey levels"),
       I("features.grid_cell_px", &o->features.grid_cell_px, "bucketing cell edge, pixels"),
       D("features.oversample", &o->features.oversample, "ORB detects this x max_features"),
+      B("features.fast_grid", &o->features.fast_grid,
+        "FAST per level + bucketing, descriptors of the kept only (false: OpenCV ORB detect)"),
       D("stereo.min_disparity_px", &o->stereo.min_disparity_px, "least disparity, pixels"),
       D("stereo.max_disparity_px", &o->stereo.max_disparity_px, "largest disparity, pixels"),
       D("stereo.max_row_difference_px", &o->stereo.max_row_difference_px,

@@ -1,10 +1,13 @@
 #include "tracking/features.h"
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <memory>
 #include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 
@@ -43,6 +46,10 @@ FeatureExtractor& FeatureExtractor::operator=(FeatureExtractor&&) noexcept = def
 
 Features FeatureExtractor::Extract(const cv::Mat& gray) const {
   CV_Assert(gray.type() == CV_8UC1);
+  return options_.fast_grid ? ExtractFastGrid(gray) : ExtractOrb(gray);
+}
+
+Features FeatureExtractor::ExtractOrb(const cv::Mat& gray) const {
   std::vector<cv::KeyPoint> all;
   cv::Mat all_descriptors;
   impl_->orb->detectAndCompute(gray, cv::noArray(), all, all_descriptors);
@@ -55,6 +62,111 @@ Features FeatureExtractor::Extract(const cv::Mat& gray) const {
     f.keypoints.push_back(all[keep[i]]);
     all_descriptors.row(keep[i]).copyTo(f.descriptors.row(static_cast<int>(i)));
   }
+  return f;
+}
+
+namespace {
+
+constexpr int kHalfPatch = 15;  // ORB's 31 px patch
+
+// Half widths of the circular patch per row offset (OpenCV ORB's umax, symmetric).
+std::array<int, kHalfPatch + 1> CircleHalfWidths() {
+  std::array<int, kHalfPatch + 1> umax{};
+  const int vmax = static_cast<int>(std::floor(kHalfPatch * std::sqrt(2.0) / 2 + 1));
+  const int vmin = static_cast<int>(std::ceil(kHalfPatch * std::sqrt(2.0) / 2));
+  for (int v = 0; v <= vmax; ++v)
+    umax[static_cast<std::size_t>(v)] =
+        static_cast<int>(std::lround(std::sqrt(double(kHalfPatch * kHalfPatch) - v * v)));
+  for (int v = kHalfPatch, v0 = 0; v >= vmin; --v) {
+    while (umax[static_cast<std::size_t>(v0)] == umax[static_cast<std::size_t>(v0 + 1)]) ++v0;
+    umax[static_cast<std::size_t>(v)] = v0;
+    ++v0;
+  }
+  return umax;
+}
+
+// Orientation by the intensity centroid of the circular patch (Rublee et al. 2011, ORB), degrees.
+float IntensityCentroidAngle(const cv::Mat& img, int x, int y,
+                             const std::array<int, kHalfPatch + 1>& umax) {
+  int m01 = 0, m10 = 0;
+  const unsigned char* center = img.ptr<unsigned char>(y) + x;
+  for (int u = -kHalfPatch; u <= kHalfPatch; ++u) m10 += u * center[u];
+  const auto step = static_cast<int>(img.step1());
+  for (int v = 1; v <= kHalfPatch; ++v) {
+    int v_sum = 0;
+    const int d = umax[static_cast<std::size_t>(v)];
+    for (int u = -d; u <= d; ++u) {
+      const int above = center[u - v * step], below = center[u + v * step];
+      v_sum += below - above;
+      m10 += u * (below + above);
+    }
+    m01 += v * v_sum;
+  }
+  float a = cv::fastAtan2(static_cast<float>(m01), static_cast<float>(m10));
+  return a;
+}
+
+}  // namespace
+
+Features FeatureExtractor::ExtractFastGrid(const cv::Mat& gray) const {
+  static const std::array<int, kHalfPatch + 1> umax = CircleHalfWidths();
+  const int levels = options_.pyramid_levels;
+  const double s = options_.pyramid_scale;
+  // Level budgets as OpenCV ORB: geometric in 1/s, summing to oversample x max_features.
+  const double factor = 1.0 / s;
+  const double wanted = options_.max_features * options_.oversample;
+  double per_level = wanted * (1.0 - factor) / (1.0 - std::pow(factor, levels));
+  // The patch and the angle window must stay inside the level image.
+  const int edge = std::max(options_.edge_threshold_px, kHalfPatch + 1);
+  std::vector<cv::Mat> pyramid(static_cast<std::size_t>(levels));
+  std::vector<cv::KeyPoint> all;
+  all.reserve(static_cast<std::size_t>(wanted) + 64);
+  std::vector<cv::KeyPoint> level_kps;
+  for (int l = 0; l < levels; ++l) {
+    const double scale = std::pow(s, l);
+    cv::Mat& img = pyramid[static_cast<std::size_t>(l)];
+    if (l == 0) {
+      img = gray;
+    } else {
+      const cv::Size size(static_cast<int>(std::lround(gray.cols / scale)),
+                          static_cast<int>(std::lround(gray.rows / scale)));
+      cv::resize(pyramid[static_cast<std::size_t>(l - 1)], img, size, 0, 0, cv::INTER_LINEAR);
+    }
+    if (img.cols <= 2 * edge || img.rows <= 2 * edge) break;
+    level_kps.clear();
+    cv::FAST(img(cv::Rect(edge, edge, img.cols - 2 * edge, img.rows - 2 * edge)), level_kps,
+             options_.fast_threshold, true);
+    const int budget = static_cast<int>(std::lround(per_level));
+    per_level *= factor;
+    if (static_cast<int>(level_kps.size()) > budget)
+      cv::KeyPointsFilter::retainBest(level_kps, budget);
+    for (cv::KeyPoint& k : level_kps) {
+      k.pt.x = static_cast<float>((k.pt.x + edge) * scale);
+      k.pt.y = static_cast<float>((k.pt.y + edge) * scale);
+      k.octave = l;
+      k.size = static_cast<float>(31.0 * scale);
+      all.push_back(k);
+    }
+  }
+  const std::vector<int> keep =
+      BucketKeypoints(all, gray.cols, gray.rows, options_.grid_cell_px, options_.max_features);
+  Features f;
+  f.keypoints.reserve(keep.size());
+  for (int i : keep) {
+    cv::KeyPoint k = all[static_cast<std::size_t>(i)];
+    const double scale = std::pow(s, k.octave);
+    const cv::Mat& img = pyramid[static_cast<std::size_t>(k.octave)];
+    const int x = std::clamp(static_cast<int>(std::lround(k.pt.x / scale)), kHalfPatch,
+                             img.cols - kHalfPatch - 1);
+    const int y = std::clamp(static_cast<int>(std::lround(k.pt.y / scale)), kHalfPatch,
+                             img.rows - kHalfPatch - 1);
+    k.angle = IntensityCentroidAngle(img, x, y, umax);
+    f.keypoints.push_back(k);
+  }
+  // OpenCV ORB with the keypoints given: blurred pyramid and steered descriptors only (it keeps
+  // the angles; keypoints it drops at the border leave `keypoints` too).
+  impl_->orb->compute(gray, f.keypoints, f.descriptors);
+  if (f.descriptors.empty()) f.descriptors.create(0, 32, CV_8UC1);
   return f;
 }
 

@@ -25,6 +25,11 @@ struct FeatureOptions {
   double oversample = 2.0;
   /// Pixels next to the border without keypoints (ORB needs its patch).
   int edge_threshold_px = 19;
+  /// true: FAST on each pyramid level (the best oversample x the level's share of max_features
+  /// by FAST score), bucketing, then the intensity-centroid angle and the ORB descriptor of the
+  /// kept keypoints only. false: OpenCV ORB detectAndCompute of oversample x max_features
+  /// (Harris score, a descriptor for each), then bucketing. The first is faster (docs/tracking.md).
+  bool fast_grid = true;
 
   /// Throws InputError(key) for an out-of-range field.
   void Check() const;
@@ -50,6 +55,8 @@ class FeatureExtractor {
   const FeatureOptions& options() const { return options_; }
 
  private:
+  Features ExtractOrb(const cv::Mat& gray) const;
+  Features ExtractFastGrid(const cv::Mat& gray) const;
   struct Impl;
   FeatureOptions options_;
   std::unique_ptr<Impl> impl_;
