@@ -233,7 +233,18 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
   }
 
   ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
+  switch (options_.linear_solver) {
+    case BaLinearSolver::kSparseSchur:
+      solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
+      break;
+    case BaLinearSolver::kDenseSchur:
+      solver_options.linear_solver_type = ceres::DENSE_SCHUR;
+      break;
+    case BaLinearSolver::kIterativeSchur:
+      solver_options.linear_solver_type = ceres::ITERATIVE_SCHUR;
+      solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
+      break;
+  }
   solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   solver_options.linear_solver_ordering.reset(ordering);
   solver_options.max_num_iterations = options_.max_iterations;

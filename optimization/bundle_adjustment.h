@@ -57,6 +57,13 @@ struct BaProblem {
   std::vector<BaObservation> observations;
 };
 
+/// Linear solver of the Levenberg-Marquardt steps (landmarks are eliminated first in all three).
+enum class BaLinearSolver {
+  kSparseSchur,     ///< SPARSE_SCHUR with SuiteSparse (default, DESIGN.md)
+  kDenseSchur,      ///< DENSE_SCHUR: dense reduced camera system (small windows)
+  kIterativeSchur,  ///< ITERATIVE_SCHUR with the SCHUR_JACOBI preconditioner
+};
+
 struct BaOptions {
   /// 0: global BA over every keyframe; N > 0: local BA over the newest N keyframes (by id).
   int local_window_keyframes = 0;
@@ -77,6 +84,7 @@ struct BaOptions {
   /// Compute the 6x6 covariance of each free keyframe (ceres::Covariance, SPARSE_QR).
   bool compute_covariance = false;
   int num_threads = 1;
+  BaLinearSolver linear_solver = BaLinearSolver::kSparseSchur;
 
   /// Throws InputError naming the key (ba.<field>) when a value is out of range.
   void Check() const;

@@ -425,5 +425,35 @@ TEST(OptimizationBa, GlobalBaOver100StreetKeyframesTiming) {
   EXPECT_LT(after.rms_m, 0.2 * before.rms_m);
 }
 
+// Not part of the suite (about 40 s): run with --gtest_also_run_disabled_tests to compare the
+// linear solvers on the 100-keyframe street (docs/optimization.md).
+TEST(OptimizationBa, DISABLED_LinearSolverComparison100Keyframes) {
+  const Scene s = MakeStreet(100, 6000, 1.0, 13);
+  NoiseSpec noise;
+  noise.pose_sigma_m = 0.05;
+  noise.pose_sigma_rad = 0.2 * M_PI / 180.0;
+  noise.point_sigma_m = 0.1;
+  const BaProblem input = MakeProblem(s, noise, 14);
+  const std::pair<BaLinearSolver, const char*> solvers[] = {
+      {BaLinearSolver::kSparseSchur, "SPARSE_SCHUR"},
+      {BaLinearSolver::kDenseSchur, "DENSE_SCHUR"},
+      {BaLinearSolver::kIterativeSchur, "ITERATIVE_SCHUR"}};
+  for (const auto& [solver, name] : solvers) {
+    for (int window : {0, 10}) {
+      BaProblem p = input;
+      BaOptions o;
+      o.linear_solver = solver;
+      o.local_window_keyframes = window;
+      const BaResult r = BundleAdjuster(o).Solve(&p);
+      std::printf(
+          "[ figure ] %s window %d: %.0f ms total, solver %.0f (linear %.0f, jacobians "
+          "%.0f), %d it, cost %.6g, pose RMS %.4f m\n",
+          name, window, r.summary.time_ms, r.summary.solver_ms, r.summary.linear_solver_ms,
+          r.summary.jacobian_ms, r.summary.iterations, r.summary.final_cost, Errors(p, s).rms_m);
+      EXPECT_TRUE(r.summary.usable);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace dg::optimization
