@@ -114,7 +114,7 @@ int RunSorfBench(const BenchArgs& args) {
   outliers.rate = args.outlier_rate;
   outliers.flying_pixel_probability = 0.0;
   std::vector<double> ms;
-  std::size_t inliers = 0, lost = 0, outlier_count = 0, removed = 0;
+  synth::OutlierRemovalScore score;
   for (std::size_t i = 0; i < traj.size(); ++i) {
     cv::Mat depth = synth::Render(scene, camera, traj[i].T_w_c).depth;
     const cv::Mat labels = synth::InjectOutliers(outliers, &rng, &depth);
@@ -123,23 +123,11 @@ int RunSorfBench(const BenchArgs& args) {
     sorf.FilterDepth(&filtered, camera, traj[i].T_w_c);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
                      .count());
-    for (int v = 0; v < depth.rows; ++v) {
-      for (int u = 0; u < depth.cols; ++u) {
-        if (!std::isfinite(depth.at<float>(v, u))) continue;
-        const bool gone = !std::isfinite(filtered.at<float>(v, u));
-        if (labels.at<std::uint8_t>(v, u) == synth::kInlier) {
-          ++inliers;
-          lost += gone;
-        } else {
-          ++outlier_count;
-          removed += gone;
-        }
-      }
-    }
+    score.Add(depth, filtered, labels);
   }
   const double median = Percentile(ms, 50);
-  const double recall = outlier_count ? double(removed) / outlier_count : 0.0;
-  const double loss = inliers ? double(lost) / inliers : 0.0;
+  const double recall = score.Recall();
+  const double loss = score.InlierLoss();
   std::printf(
       "bench sorf: 640x480, %zu frames, one thread: median %.2f ms, p95 %.2f ms; outlier "
       "recall %.4f, inlier loss %.5f (%.1f %% outliers)\n",

@@ -73,26 +73,8 @@ std::pair<double, double> Time(F&& f) {
       ThreadCpuMs() - cpu};
 }
 
-struct OutlierScore {
+struct OutlierScore : synth::OutlierRemovalScore {
   std::vector<double> wall_ms, cpu_ms;
-  std::size_t inliers = 0, lost = 0, outliers = 0, removed = 0;
-  double Recall() const { return outliers ? double(removed) / outliers : 0.0; }
-  double Loss() const { return inliers ? double(lost) / inliers : 0.0; }
-  void Count(const cv::Mat& depth, const cv::Mat& filtered, const cv::Mat& labels) {
-    for (int v = 0; v < depth.rows; ++v) {
-      for (int u = 0; u < depth.cols; ++u) {
-        if (!std::isfinite(depth.at<float>(v, u))) continue;
-        const bool gone = !std::isfinite(filtered.at<float>(v, u));
-        if (labels.at<std::uint8_t>(v, u) == synth::kInlier) {
-          ++inliers;
-          lost += gone;
-        } else {
-          ++outliers;
-          removed += gone;
-        }
-      }
-    }
-  }
 };
 
 // RMS of (a - truth) over pixels valid in both, split into pixels next to a jump of the truth
@@ -179,7 +161,7 @@ int RunBenchFilters(const BenchFiltersArgs& args) {
       });
       score[f].wall_ms.push_back(w);
       score[f].cpu_ms.push_back(c);
-      score[f].Count(depth, filtered, labels);
+      score[f].Add(depth, filtered, labels);
     }
   }
   nlohmann::json j;
@@ -193,11 +175,11 @@ int RunBenchFilters(const BenchFiltersArgs& args) {
         "bench filters: %-7s 640x480, %zu frames (%s noise, %.1f %% outliers), one thread: median "
         "%.2f ms wall, %.2f ms CPU; outlier recall %.4f, inlier loss %.5f\n",
         names[f], traj.size(), args.noise.c_str(), 100.0 * args.outlier_rate, Median(s.wall_ms),
-        Median(s.cpu_ms), s.Recall(), s.Loss());
+        Median(s.cpu_ms), s.Recall(), s.InlierLoss());
     j[names[f]] = {{"median_wall_ms", Median(s.wall_ms)},
                    {"median_cpu_ms", Median(s.cpu_ms)},
                    {"outlier_recall", s.Recall()},
-                   {"inlier_loss", s.Loss()}};
+                   {"inlier_loss", s.InlierLoss()}};
   }
   std::printf(
       "bench filters: tvr     640x480, %zu frames (%s noise), %d iterations, one thread: median "

@@ -95,6 +95,22 @@ void ApplyDepthNoise(const DepthNoiseOptions& options, const Camera& camera,
   }
 }
 
+void OutlierRemovalScore::Add(const cv::Mat& before, const cv::Mat& after, const cv::Mat& labels) {
+  for (int v = 0; v < before.rows; ++v) {
+    for (int u = 0; u < before.cols; ++u) {
+      if (!std::isfinite(before.at<float>(v, u))) continue;
+      const bool gone = !std::isfinite(after.at<float>(v, u));
+      if (labels.at<std::uint8_t>(v, u) == kInlier) {
+        ++inliers;
+        inliers_lost += gone;
+      } else {
+        ++outliers;
+        outliers_removed += gone;
+      }
+    }
+  }
+}
+
 cv::Mat InjectOutliers(const OutlierOptions& options, std::mt19937_64* rng, cv::Mat* depth) {
   cv::Mat labels(depth->rows, depth->cols, CV_8UC1, cv::Scalar(kInlier));
   if (options.rate <= 0.0) return labels;

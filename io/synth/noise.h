@@ -54,6 +54,17 @@ void ApplyDepthNoise(const DepthNoiseOptions& options, const Camera& camera,
 /// flying pixels interpolate between the two sides of depth discontinuities.
 cv::Mat InjectOutliers(const OutlierOptions& options, std::mt19937_64* rng, cv::Mat* depth);
 
+/// How well a filter removed the injected outliers: over the pixels valid before filtering,
+/// outliers (any label but kInlier) removed and inliers lost. Add() accumulates frames.
+struct OutlierRemovalScore {
+  std::size_t inliers = 0, inliers_lost = 0, outliers = 0, outliers_removed = 0;
+  /// before / after: CV_32FC1 depth before and after the filter (removed = non-finite after);
+  /// labels: the CV_8UC1 image InjectOutliers returned for `before`.
+  void Add(const cv::Mat& before, const cv::Mat& after, const cv::Mat& labels);
+  double Recall() const { return outliers ? double(outliers_removed) / double(outliers) : 0.0; }
+  double InlierLoss() const { return inliers ? double(inliers_lost) / double(inliers) : 0.0; }
+};
+
 /// Adds N(0, sigma) intensity noise to an 8-bit image (any channel count), saturating.
 void AddImageNoise(double sigma, std::mt19937_64* rng, cv::Mat* image);
 
