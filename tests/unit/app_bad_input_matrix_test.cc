@@ -569,7 +569,9 @@ TEST(BadInputMatrixTable, AtLeastThirtyDistinctCases) {
     TempDir dir;
     const Outcome outcome = RunCase(c, dir);
     std::string message = Replace(outcome.stderr_text, dir.path(), "<tmp>");
-    message = Replace(Replace(message, "\n", ""), "|", "\\|");
+    message = Replace(message, "\n", "");
+    if (message.size() > 200) message = message.substr(0, 200) + " ...";  // long key lists
+    message = Replace(message, "|", "\\|");
     std::string command = c.setup(dir.path());
     command = command.substr(0, command.find(" --"));
     table << "| " << ++n << " | " << c.description << " | `dualgrid " << command << "` | "
