@@ -144,22 +144,11 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
       points[i][static_cast<std::size_t>(d)] = problem->landmarks[i].p_w[d];
   }
 
-  ceres::Problem::Options problem_options;
-  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.enable_fast_removal = options_.outlier_rounds > 0;
-  ceres::Problem ceres_problem(problem_options);
-  std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
-  std::unique_ptr<ceres::LossFunction> loss;
-  if (options_.huber_delta > 0.0) loss = std::make_unique<ceres::HuberLoss>(options_.huber_delta);
-
-  std::vector<char> kf_used(num_kf, 0), lm_used(num_lm, 0);
-  std::vector<Obs> used;
-  std::vector<ceres::ResidualBlockId> residual_ids;
-  std::vector<ceres::ResidualBlockId> block_residuals;
-  used.reserve(obs.size());
-  residual_ids.reserve(obs.size());
+  // Observations taking part: the landmark is seen from the window, finite, in front.
   const PinholeParams& cam = problem->camera;
+  std::vector<Obs> used;
+  used.reserve(obs.size());
+  std::vector<char> kf_used(num_kf, 0), lm_used(num_lm, 0);
   for (const Obs& ob : obs) {
     if (!lm_active[ob.lm]) continue;
     const BaObservation& o = problem->observations[ob.index];
@@ -171,21 +160,8 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
       ++summary.observations_skipped;
       continue;
     }
-    if (!kf_used[ob.kf]) {
-      ceres_problem.AddParameterBlock(poses[ob.kf].data(), 7, manifold.get());
-      kf_used[ob.kf] = 1;
-    }
-    if (!lm_used[ob.lm]) {
-      ceres_problem.AddParameterBlock(points[ob.lm].data(), 3);
-      lm_used[ob.lm] = 1;
-    }
-    const double inv_sigma = 1.0 / o.sigma_px;
-    ceres::CostFunction* cost =
-        std::isfinite(o.u_right)
-            ? StereoReprojectionCost::Create(o.u, o.v, o.u_right, cam, inv_sigma)
-            : MonoReprojectionCost::Create(o.u, o.v, cam, inv_sigma);
-    residual_ids.push_back(ceres_problem.AddResidualBlock(cost, loss.get(), poses[ob.kf].data(),
-                                                          points[ob.lm].data()));
+    kf_used[ob.kf] = 1;
+    lm_used[ob.lm] = 1;
     used.push_back(ob);
   }
   summary.observations = static_cast<int>(used.size());
@@ -201,70 +177,105 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
     if (!kf_free[i]) any_fixed = true;
   }
   if (!any_fixed && oldest < num_kf) kf_free[oldest] = 0;
-  ceres::ParameterBlockOrdering* ordering = new ceres::ParameterBlockOrdering;
-  for (std::size_t i = 0; i < num_kf; ++i) {
-    if (!kf_used[i]) continue;
-    if (kf_free[i]) {
-      ++summary.keyframes_free;
-    } else {
-      ++summary.keyframes_fixed;
-      ceres_problem.SetParameterBlockConstant(poses[i].data());
-    }
-    ordering->AddElementToGroup(poses[i].data(), 1);
-  }
   int landmarks_free = 0;
+  for (std::size_t i = 0; i < num_kf; ++i) {
+    if (kf_used[i]) ++(kf_free[i] ? summary.keyframes_free : summary.keyframes_fixed);
+  }
   for (std::size_t i = 0; i < num_lm; ++i) {
     if (!lm_used[i]) continue;
     ++summary.landmarks;
-    if (problem->landmarks[i].fixed) {
-      ceres_problem.SetParameterBlockConstant(points[i].data());
-    } else {
-      ++landmarks_free;
-    }
-    ordering->AddElementToGroup(points[i].data(), 0);
+    if (!problem->landmarks[i].fixed) ++landmarks_free;
   }
-
   if (used.empty() || (summary.keyframes_free == 0 && landmarks_free == 0)) {
-    delete ordering;
     summary.termination = SolveTermination::kNotRun;
     summary.message = "nothing to optimise";
     summary.time_ms = MsSince(start);
     return result;
   }
 
-  ceres::Solver::Options solver_options;
-  switch (options_.linear_solver) {
-    case BaLinearSolver::kSparseSchur:
-      solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
-      break;
-    case BaLinearSolver::kDenseSchur:
-      solver_options.linear_solver_type = ceres::DENSE_SCHUR;
-      break;
-    case BaLinearSolver::kIterativeSchur:
-      solver_options.linear_solver_type = ceres::ITERATIVE_SCHUR;
-      solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
-      break;
-  }
-  solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  solver_options.linear_solver_ordering.reset(ordering);
-  solver_options.max_num_iterations = options_.max_iterations;
-  solver_options.function_tolerance = options_.function_tolerance;
-  if (options_.max_solver_time_s > 0.0) {
-    solver_options.max_solver_time_in_seconds = options_.max_solver_time_s;
-  }
-  solver_options.num_threads = options_.num_threads;
-  solver_options.logging_type = ceres::SILENT;
-  solver_options.minimizer_progress_to_stdout = false;
+  std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
+  std::unique_ptr<ceres::LossFunction> loss;
+  if (options_.huber_delta > 0.0) loss = std::make_unique<ceres::HuberLoss>(options_.huber_delta);
   internal::AbortCallback abort_callback(abort);
-  solver_options.callbacks.push_back(&abort_callback);
 
-  ceres::Solver::Summary ceres_summary;
-  ceres::Solve(solver_options, &ceres_problem, &ceres_summary);
-  internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+  // Builds a Ceres problem over the observations not rejected, from the current parameters, and
+  // solves it. A rejection round builds a new problem (cheaper than removing residual blocks,
+  // which needs Ceres' fast-removal bookkeeping on every block). in_problem: keyframes in it.
+  std::unique_ptr<ceres::Problem> ceres_problem;
+  std::vector<char> kf_in_problem;
+  auto build_and_solve = [&](const std::vector<char>& rejected) {
+    const auto build_start = std::chrono::steady_clock::now();
+    ceres::Problem::Options problem_options;
+    problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres_problem = std::make_unique<ceres::Problem>(problem_options);
+    kf_in_problem.assign(num_kf, 0);
+    std::vector<char> lm_in(num_lm, 0);
+    auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
+    for (std::size_t u = 0; u < used.size(); ++u) {
+      if (rejected[u]) continue;
+      const Obs& ob = used[u];
+      const BaObservation& o = problem->observations[ob.index];
+      if (!kf_in_problem[ob.kf]) {
+        ceres_problem->AddParameterBlock(poses[ob.kf].data(), 7, manifold.get());
+        if (!kf_free[ob.kf]) ceres_problem->SetParameterBlockConstant(poses[ob.kf].data());
+        ordering->AddElementToGroup(poses[ob.kf].data(), 1);
+        kf_in_problem[ob.kf] = 1;
+      }
+      if (!lm_in[ob.lm]) {
+        ceres_problem->AddParameterBlock(points[ob.lm].data(), 3);
+        if (problem->landmarks[ob.lm].fixed) {
+          ceres_problem->SetParameterBlockConstant(points[ob.lm].data());
+        }
+        ordering->AddElementToGroup(points[ob.lm].data(), 0);
+        lm_in[ob.lm] = 1;
+      }
+      const double inv_sigma = 1.0 / o.sigma_px;
+      ceres::CostFunction* cost =
+          std::isfinite(o.u_right)
+              ? StereoReprojectionCost::Create(o.u, o.v, o.u_right, cam, inv_sigma)
+              : MonoReprojectionCost::Create(o.u, o.v, cam, inv_sigma);
+      ceres_problem->AddResidualBlock(cost, loss.get(), poses[ob.kf].data(), points[ob.lm].data());
+    }
+    summary.build_ms += MsSince(build_start);
+
+    ceres::Solver::Options solver_options;
+    switch (options_.linear_solver) {
+      case BaLinearSolver::kSparseSchur:
+        solver_options.linear_solver_type = ceres::SPARSE_SCHUR;
+        break;
+      case BaLinearSolver::kDenseSchur:
+        solver_options.linear_solver_type = ceres::DENSE_SCHUR;
+        break;
+      case BaLinearSolver::kIterativeSchur:
+        solver_options.linear_solver_type = ceres::ITERATIVE_SCHUR;
+        solver_options.preconditioner_type = ceres::SCHUR_JACOBI;
+        break;
+    }
+    solver_options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    solver_options.linear_solver_ordering = ordering;
+    solver_options.max_num_iterations = options_.max_iterations;
+    solver_options.function_tolerance = options_.function_tolerance;
+    if (options_.max_solver_time_s > 0.0) {
+      solver_options.max_solver_time_in_seconds = options_.max_solver_time_s;
+    }
+    solver_options.num_threads = options_.num_threads;
+    solver_options.logging_type = ceres::SILENT;
+    solver_options.minimizer_progress_to_stdout = false;
+    solver_options.callbacks.push_back(&abort_callback);
+    ceres::Solver::Summary ceres_summary;
+    ceres::Solve(solver_options, ceres_problem.get(), &ceres_summary);
+    return ceres_summary;
+  };
+
+  std::vector<char> rejected(used.size(), 0);
+  {
+    const ceres::Solver::Summary ceres_summary = build_and_solve(rejected);
+    internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+  }
 
   // Rejection rounds (ORB-SLAM2's local BA): drop observations above the chi-square bound at the
-  // solution and solve again from it. A block left without residuals is held constant.
-  std::vector<char> rejected(used.size(), 0);
+  // solution and solve again from it.
   for (int round = 0; round < options_.outlier_rounds && summary.usable; ++round) {
     int dropped = 0;
     for (std::size_t u = 0; u < used.size(); ++u) {
@@ -276,25 +287,19 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
       if (ok && chi2 <= bound) continue;
       rejected[u] = 1;
       ++dropped;
-      ceres_problem.RemoveResidualBlock(residual_ids[u]);
-      for (double* block : {poses[used[u].kf].data(), points[used[u].lm].data()}) {
-        ceres_problem.GetResidualBlocksForParameterBlock(block, &block_residuals);
-        if (block_residuals.empty()) ceres_problem.SetParameterBlockConstant(block);
-      }
     }
     summary.observations_rejected += dropped;
-    if (dropped == 0 || ceres_problem.NumResidualBlocks() == 0) break;
-    const double first_initial_cost = summary.initial_cost;
-    const int iterations = summary.iterations;
-    const double solver_ms = summary.solver_ms, linear_ms = summary.linear_solver_ms,
-                 jacobian_ms = summary.jacobian_ms;
-    ceres::Solve(solver_options, &ceres_problem, &ceres_summary);
-    internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
-    summary.initial_cost = first_initial_cost;  // over every observation; final: the inliers
-    summary.iterations += iterations;
-    summary.solver_ms += solver_ms;
-    summary.linear_solver_ms += linear_ms;
-    summary.jacobian_ms += jacobian_ms;
+    if (dropped == 0 || summary.observations_rejected == summary.observations) break;
+    const SolverSummary first = summary;
+    {
+      const ceres::Solver::Summary ceres_summary = build_and_solve(rejected);
+      internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+    }
+    summary.initial_cost = first.initial_cost;  // over every observation; final: the inliers
+    summary.iterations += first.iterations;
+    summary.solver_ms += first.solver_ms;
+    summary.linear_solver_ms += first.linear_solver_ms;
+    summary.jacobian_ms += first.jacobian_ms;
   }
 
   // Outliers at the state that is kept (the solution when usable, else the input).
@@ -331,12 +336,12 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
     ceres::Covariance covariance(cov_options);
     std::vector<std::pair<const double*, const double*>> blocks;
     for (std::size_t i = 0; i < num_kf; ++i) {
-      if (kf_used[i] && kf_free[i]) blocks.emplace_back(poses[i].data(), poses[i].data());
+      if (kf_in_problem[i] && kf_free[i]) blocks.emplace_back(poses[i].data(), poses[i].data());
     }
-    if (covariance.Compute(blocks, &ceres_problem)) {
+    if (covariance.Compute(blocks, ceres_problem.get())) {
       summary.covariance_ok = true;
       for (std::size_t i = 0; i < num_kf; ++i) {
-        if (!(kf_used[i] && kf_free[i])) continue;
+        if (!(kf_in_problem[i] && kf_free[i])) continue;
         Eigen::Matrix<double, 6, 6, Eigen::RowMajor> c;
         covariance.GetCovarianceBlockInTangentSpace(poses[i].data(), poses[i].data(), c.data());
         result.covariances.push_back({problem->keyframes[i].id, c});

@@ -105,6 +105,7 @@ struct BaSummary : SolverSummary {
   int observations_skipped = 0;   ///< behind the camera / not finite at the start, or unknown ids
   int outliers = 0;               ///< above the chi-square bound at the final state
   int observations_rejected = 0;  ///< removed by the rejection rounds (outlier_rounds)
+  double build_ms = 0.0;          ///< building the Ceres problem(s), every round (part of time_ms)
   bool covariance_ok = false;
   double covariance_ms = 0.0;
 };

@@ -411,11 +411,12 @@ TEST(OptimizationBa, GlobalBaOver100StreetKeyframesTiming) {
   const BaResult rl = BundleAdjuster(lo).Solve(&local);
   const PoseErrors after = Errors(global, s);
   std::printf(
-      "[ figure ] BaStats global BA 100 kf, %d landmarks, %d obs: %.0f ms (solver %.0f, "
+      "[ figure ] BaStats global BA 100 kf, %d landmarks, %d obs: %.0f ms (build %.0f, solver "
+      "%.0f, "
       "linear solver %.0f, jacobians %.0f), %d it (%.1f ms/it), %s; pose RMS %.4f -> %.4f "
       "m | local BA window 10: %d free, %d fixed, %d obs, %.0f ms, %d it\n",
-      r.summary.landmarks, r.summary.observations, r.summary.time_ms, r.summary.solver_ms,
-      r.summary.linear_solver_ms, r.summary.jacobian_ms, r.summary.iterations,
+      r.summary.landmarks, r.summary.observations, r.summary.time_ms, r.summary.build_ms,
+      r.summary.solver_ms, r.summary.linear_solver_ms, r.summary.jacobian_ms, r.summary.iterations,
       r.summary.solver_ms / std::max(1, r.summary.iterations),
       SolveTerminationName(r.summary.termination), before.rms_m, after.rms_m,
       rl.summary.keyframes_free, rl.summary.keyframes_fixed, rl.summary.observations,
@@ -446,10 +447,11 @@ TEST(OptimizationBa, DISABLED_LinearSolverComparison100Keyframes) {
       o.local_window_keyframes = window;
       const BaResult r = BundleAdjuster(o).Solve(&p);
       std::printf(
-          "[ figure ] %s window %d: %.0f ms total, solver %.0f (linear %.0f, jacobians "
-          "%.0f), %d it, cost %.6g, pose RMS %.4f m\n",
-          name, window, r.summary.time_ms, r.summary.solver_ms, r.summary.linear_solver_ms,
-          r.summary.jacobian_ms, r.summary.iterations, r.summary.final_cost, Errors(p, s).rms_m);
+          "[ figure ] %s window %d: %.0f ms total, build %.0f, solver %.0f (linear %.0f, "
+          "jacobians %.0f), %d it, cost %.6g, pose RMS %.4f m\n",
+          name, window, r.summary.time_ms, r.summary.build_ms, r.summary.solver_ms,
+          r.summary.linear_solver_ms, r.summary.jacobian_ms, r.summary.iterations,
+          r.summary.final_cost, Errors(p, s).rms_m);
       EXPECT_TRUE(r.summary.usable);
     }
   }
