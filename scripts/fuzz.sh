@@ -31,12 +31,14 @@ fi
 
 echo "fuzz: building ${targets[*]} in $build_dir"
 build_start=$(date +%s)
+mkdir -p "$build_dir"
 if [ ! -f "$build_dir/CMakeCache.txt" ]; then
   cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++-14 \
-    -DCMAKE_C_COMPILER=clang-14 -DDG_FUZZ=ON -DDG_BUILD_TESTS=OFF >"$build_dir.configure.log" 2>&1 ||
-    { cat "$build_dir.configure.log"; exit 1; }
+    -DCMAKE_C_COMPILER=clang-14 -DDG_FUZZ=ON -DDG_BUILD_TESTS=OFF >"$build_dir/configure.log" 2>&1 ||
+    { tail -30 "$build_dir/configure.log"; exit 1; }
 fi
-cmake --build "$build_dir" -j "$jobs" --target $(printf 'dg_fuzz_%s ' "${targets[@]}") >/dev/null
+cmake --build "$build_dir" -j "$jobs" --target $(printf 'dg_fuzz_%s ' "${targets[@]}") \
+  >"$build_dir/build.log" 2>&1 || { tail -30 "$build_dir/build.log"; exit 1; }
 echo "fuzz: built in $(( $(date +%s) - build_start )) s; running each target for $seconds s"
 
 mkdir -p "$build_dir/artifacts"
