@@ -19,6 +19,8 @@ void KeyframeOptions::Check() const {
   if (max_frames < 1) fail("keyframe.max_frames", "must be >= 1");
   if (!(max_translation_m >= 0.0)) fail("keyframe.max_translation_m", "must be >= 0");
   if (!(max_rotation_deg >= 0.0)) fail("keyframe.max_rotation_deg", "must be >= 0");
+  if (!(max_translation_depth_ratio >= 0.0))
+    fail("keyframe.max_translation_depth_ratio", "must be >= 0");
 }
 
 void TrackerOptions::Check() const {
@@ -443,11 +445,24 @@ TrackingResult Tracker::Track(const Frame& frame) {
   // Keyframe choice (issue 5: tracked ratio, translation / rotation, frame count).
   const Pose T_kf_c = s.T_w_kf.inverse() * result.T_w_c;
   const KeyframeOptions& ko = options_.keyframe;
-  const bool need_keyframe =
-      result.inliers < ko.min_tracked_ratio * s.kf_reference || result.inliers < ko.min_tracked ||
-      fi - s.last_kf_frame >= ko.max_frames ||
-      (ko.max_translation_m > 0.0 && T_kf_c.translation().norm() > ko.max_translation_m) ||
-      (ko.max_rotation_deg > 0.0 && RotationAngleRad(T_kf_c) * 180.0 / M_PI > ko.max_rotation_deg);
+  const double moved_m = T_kf_c.translation().norm();
+  auto too_far_for_depth = [&] {
+    if (ko.max_translation_depth_ratio <= 0.0) return false;
+    std::vector<double> z;
+    z.reserve(sp.matched);
+    for (const Eigen::Vector3d& p : sp.p_c)
+      if (std::isfinite(p.z())) z.push_back(p.z());
+    if (z.empty()) return false;
+    std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
+    return moved_m > ko.max_translation_depth_ratio * z[z.size() / 2];
+  };
+  const bool need_keyframe = result.inliers < ko.min_tracked_ratio * s.kf_reference ||
+                             result.inliers < ko.min_tracked ||
+                             fi - s.last_kf_frame >= ko.max_frames ||
+                             (ko.max_translation_m > 0.0 && moved_m > ko.max_translation_m) ||
+                             (ko.max_rotation_deg > 0.0 &&
+                              RotationAngleRad(T_kf_c) * 180.0 / M_PI > ko.max_rotation_deg) ||
+                             too_far_for_depth();
   if (need_keyframe) {
     if (options_.update_landmarks) {
       for (std::size_t k = 0; k < left.size(); ++k) {
@@ -460,7 +475,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
       }
     }
     const int created = create_landmarks(result.T_w_c, taken);
-    make_keyframe(result.T_w_c, result.inliers + created);
+    make_keyframe(result.T_w_c, result.inliers + (ko.reference_counts_new ? created : 0));
   }
   s.map.Cull(fi);
 

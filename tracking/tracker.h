@@ -23,8 +23,12 @@
 namespace dg::tracking {
 
 struct KeyframeOptions {
-  /// A new keyframe when the inliers fall below this share of those of the last keyframe.
+  /// A new keyframe when the inliers fall below this share of the last keyframe's reference:
+  /// its inliers (the landmarks it tracked), plus the landmarks it created when
+  /// `reference_counts_new` (then the rule fires on every frame at 1 m per frame, since most new
+  /// landmarks are not found again in the next frame).
   double min_tracked_ratio = 0.7;
+  bool reference_counts_new = false;
   /// ... or below this count.
   int min_tracked = 120;
   /// ... or after this many frames since the last keyframe.
@@ -32,6 +36,9 @@ struct KeyframeOptions {
   /// ... or when the camera moved / turned this much since the last keyframe (0 = off).
   double max_translation_m = 0.0;
   double max_rotation_deg = 15.0;
+  /// ... or when the translation since the last keyframe exceeds this share of the median depth
+  /// of the frame's stereo points (parallax relative to the scene; 0 = off).
+  double max_translation_depth_ratio = 0.1;
 
   void Check() const;
 };

@@ -72,6 +72,10 @@ TEST(Tracker, SyntheticStreetHasSmallDrift) {
   EXPECT_LT(s.errors.ate_rmse_m, 0.25);
   EXPECT_LT(s.errors.rpe_rot_deg, 0.1);
   EXPECT_GT(s.keyframes, 2);
+  // Keyframes after 10 % of the median depth or a 30 % drop of the tracked landmarks, not on
+  // every frame (1 m per frame).
+  RecordProperty("keyframes", std::to_string(s.keyframes));
+  EXPECT_LT(s.keyframes, 20);
 }
 
 TEST(Tracker, KittiSequence06TracksAll51Frames) {
