@@ -5,14 +5,18 @@
 // owns no threads; a caller on another thread may raise the abort flag (std::atomic<bool>), which
 // an iteration callback turns into SOLVER_ABORT at the next iteration boundary.
 //
+// Solve keeps no state between calls, so one BundleAdjuster may serve several threads, each with
+// its own BaProblem.
+//
 // Minimised: sum over observations of Huber(|r|^2) with r the sigma-normalised stereo / mono
-// reprojection residual (optimization/reprojection_cost.h); Ceres SPARSE_SCHUR with SuiteSparse,
-// landmarks eliminated first. Local BA: the newest `local_window_keyframes` keyframes and the
-// landmarks they observe are free, keyframes outside the window that observe those landmarks are
-// fixed (ORB-SLAM's local BA); after the solve, `outlier_rounds` times, observations above the
-// chi-square bound are removed and the solve repeated from its solution. Gauge: keyframes flagged
-// `fixed` stay; when no keyframe taking part is fixed, the oldest one (lowest id) is held constant
-// (6 dof; stereo fixes the scale).
+// reprojection residual (optimization/reprojection_cost.h); Ceres SPARSE_SCHUR with SuiteSparse
+// (BaOptions::linear_solver), landmarks eliminated first. Local BA: the newest
+// `local_window_keyframes` keyframes and the landmarks they observe are free, keyframes outside the
+// window that observe those landmarks are fixed (ORB-SLAM's local BA); after the solve,
+// `outlier_rounds` times, observations above the chi-square bound are removed and the problem is
+// rebuilt over the inliers and solved again from the solution. Gauge: keyframes flagged `fixed`
+// stay; when no keyframe taking part is fixed, the oldest one (lowest id) is held constant (6 dof;
+// stereo fixes the scale).
 
 #include <Eigen/Core>
 #include <atomic>

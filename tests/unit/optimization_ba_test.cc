@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <random>
 #include <thread>
 
@@ -317,6 +318,23 @@ TEST(OptimizationBa, RaisedAbortFlagStopsTheSolveAndNothingIsWrittenBack) {
   }
 }
 
+TEST(OptimizationBa, TimeBudgetEndsTheSolveWithAUsablePartialResult) {
+  const Scene s = MakeStreet(20, 1500, 1.0, 7);
+  NoiseSpec noise;
+  noise.pose_sigma_m = 0.1;
+  noise.point_sigma_m = 0.2;
+  BaProblem p = MakeProblem(s, noise, 8);
+  BaOptions options;
+  options.max_solver_time_s = 1e-3;  // used up before or right after the first iteration
+  options.outlier_rounds = 0;
+  const BaResult r = BundleAdjuster(options).Solve(&p);
+  EXPECT_EQ(r.summary.termination, SolveTermination::kMaxIterations);
+  // Out of budget is not a failure: the (partial) result is usable and written back.
+  EXPECT_TRUE(r.summary.usable);
+  EXPECT_LE(r.summary.iterations, 2);  // 8 without the budget
+  EXPECT_LE(r.summary.final_cost, r.summary.initial_cost);
+}
+
 TEST(OptimizationBa, AbortFlagRaisedFromAnotherThreadStopsARunningSolve) {
   const Scene s = MakeStreet(60, 4000, 1.0, 9);
   NoiseSpec noise;
@@ -445,11 +463,14 @@ TEST(OptimizationBa, DISABLED_LinearSolverComparison100Keyframes) {
       BaOptions o;
       o.linear_solver = solver;
       o.local_window_keyframes = window;
+      const std::clock_t cpu_start = std::clock();  // CPU time: less sensitive to the load
       const BaResult r = BundleAdjuster(o).Solve(&p);
+      const double cpu_ms = 1e3 * static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
       std::printf(
-          "[ figure ] %s window %d: %.0f ms total, build %.0f, solver %.0f (linear %.0f, "
+          "[ figure ] %s window %d: CPU %.0f ms; wall %.0f ms total, build %.0f, solver %.0f "
+          "(linear %.0f, "
           "jacobians %.0f), %d it, cost %.6g, pose RMS %.4f m\n",
-          name, window, r.summary.time_ms, r.summary.build_ms, r.summary.solver_ms,
+          name, window, cpu_ms, r.summary.time_ms, r.summary.build_ms, r.summary.solver_ms,
           r.summary.linear_solver_ms, r.summary.jacobian_ms, r.summary.iterations,
           r.summary.final_cost, Errors(p, s).rms_m);
       EXPECT_TRUE(r.summary.usable);
