@@ -231,11 +231,31 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
         lm_in[ob.lm] = 1;
       }
       const double inv_sigma = 1.0 / o.sigma_px;
-      ceres::CostFunction* cost =
-          std::isfinite(o.u_right)
-              ? StereoReprojectionCost::Create(o.u, o.v, o.u_right, cam, inv_sigma)
-              : MonoReprojectionCost::Create(o.u, o.v, cam, inv_sigma);
+      ceres::CostFunction* cost = nullptr;
+      if (std::isfinite(o.u_right)) {
+        cost = options_.analytic_jacobians
+                   ? StereoReprojectionCost::CreateAnalytic(o.u, o.v, o.u_right, cam, inv_sigma)
+                   : StereoReprojectionCost::Create(o.u, o.v, o.u_right, cam, inv_sigma);
+      } else {
+        cost = options_.analytic_jacobians
+                   ? MonoReprojectionCost::CreateAnalytic(o.u, o.v, cam, inv_sigma)
+                   : MonoReprojectionCost::Create(o.u, o.v, cam, inv_sigma);
+      }
       ceres_problem->AddResidualBlock(cost, loss.get(), poses[ob.kf].data(), points[ob.lm].data());
+    }
+    // A rejection round may have taken every observation of the gauge keyframe: hold the
+    // oldest keyframe left constant then, so the problem keeps a fixed gauge.
+    bool any_constant_pose = false;
+    std::size_t oldest_in = num_kf;
+    for (std::size_t i = 0; i < num_kf; ++i) {
+      if (!kf_in_problem[i]) continue;
+      any_constant_pose = any_constant_pose || !kf_free[i];
+      if (oldest_in == num_kf || problem->keyframes[i].id < problem->keyframes[oldest_in].id) {
+        oldest_in = i;
+      }
+    }
+    if (!any_constant_pose && oldest_in < num_kf) {
+      ceres_problem->SetParameterBlockConstant(poses[oldest_in].data());
     }
     summary.build_ms += MsSince(build_start);
 

@@ -89,6 +89,8 @@ struct BaOptions {
   bool compute_covariance = false;
   int num_threads = 1;
   BaLinearSolver linear_solver = BaLinearSolver::kSparseSchur;
+  /// Hand-written Jacobians of the reprojection costs instead of autodiff (same residual).
+  bool analytic_jacobians = false;
 
   /// Throws InputError naming the key (ba.<field>) when a value is out of range.
   void Check() const;

@@ -84,6 +84,9 @@ struct StereoReprojectionCost {
   /// Autodiff cost function (3 residuals; blocks 7, 3); the caller owns it (or a Problem does).
   static ceres::CostFunction* Create(double u_left, double v, double u_right,
                                      const PinholeParams& cam, double inv_sigma);
+  /// The same cost with hand-written Jacobians (reprojection_cost.cc; tested against autodiff).
+  static ceres::CostFunction* CreateAnalytic(double u_left, double v, double u_right,
+                                             const PinholeParams& cam, double inv_sigma);
 
  private:
   double u_l_, v_, u_r_;
@@ -105,6 +108,8 @@ struct MonoReprojectionCost {
 
   static ceres::CostFunction* Create(double u, double v, const PinholeParams& cam,
                                      double inv_sigma);
+  static ceres::CostFunction* CreateAnalytic(double u, double v, const PinholeParams& cam,
+                                             double inv_sigma);
 
  private:
   double u_, v_;

@@ -11,6 +11,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <ctime>
 #include <random>
 #include <thread>
@@ -463,6 +464,7 @@ TEST(OptimizationBa, DISABLED_LinearSolverComparison100Keyframes) {
       BaOptions o;
       o.linear_solver = solver;
       o.local_window_keyframes = window;
+      o.analytic_jacobians = std::getenv("DG_BA_ANALYTIC") != nullptr;
       const std::clock_t cpu_start = std::clock();  // CPU time: less sensitive to the load
       const BaResult r = BundleAdjuster(o).Solve(&p);
       const double cpu_ms = 1e3 * static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;

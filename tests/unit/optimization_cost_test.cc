@@ -105,6 +105,45 @@ TEST(OptimizationCost, MonoAutodiffEqualsNumeric) {
                       Evaluate(numeric, {pose, p_w.data()}), 1e-6);
 }
 
+// The hand-written Jacobians equal autodiff in the tangent space (J_ambient * PlusJacobian, what
+// the solver uses) and in the point block; the residuals are identical.
+TEST(OptimizationCost, AnalyticJacobiansEqualAutodiffOnTheManifold) {
+  const PinholeParams cam = Cam();
+  std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
+  for (int trial = 0; trial < 4; ++trial) {
+    const Pose T_w_c = SomePose(0.4 * trial - 0.6);
+    const Eigen::Vector3d p_w =
+        T_w_c * Eigen::Vector3d(1.0 - trial, 0.3 * trial - 0.5, 6.0 + 4 * trial);
+    double pose[7];
+    PoseToParams(T_w_c, pose);
+    Eigen::Matrix<double, 7, 6, Eigen::RowMajor> plus_jacobian;
+    ASSERT_TRUE(manifold->PlusJacobian(pose, plus_jacobian.data()));
+    for (bool stereo : {true, false}) {
+      const std::unique_ptr<ceres::CostFunction> autodiff(
+          stereo ? StereoReprojectionCost::Create(650.0, 170.0, 610.0, cam, 0.7)
+                 : MonoReprojectionCost::Create(650.0, 170.0, cam, 0.7));
+      const std::unique_ptr<ceres::CostFunction> analytic(
+          stereo ? StereoReprojectionCost::CreateAnalytic(650.0, 170.0, 610.0, cam, 0.7)
+                 : MonoReprojectionCost::CreateAnalytic(650.0, 170.0, cam, 0.7));
+      ASSERT_EQ(autodiff->num_residuals(), analytic->num_residuals());
+      const Eval a = Evaluate(*autodiff, {pose, p_w.data()});
+      const Eval b = Evaluate(*analytic, {pose, p_w.data()});
+      const int rows = autodiff->num_residuals();
+      for (int i = 0; i < rows; ++i) {
+        EXPECT_NEAR(a.r[static_cast<std::size_t>(i)], b.r[static_cast<std::size_t>(i)], 1e-12);
+      }
+      using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+      const RowMat Ja = Eigen::Map<const RowMat>(a.J[0].data(), rows, 7) * plus_jacobian;
+      const RowMat Jb = Eigen::Map<const RowMat>(b.J[0].data(), rows, 7) * plus_jacobian;
+      EXPECT_LT((Ja - Jb).cwiseAbs().maxCoeff(), 1e-9 * Ja.cwiseAbs().maxCoeff())
+          << "pose block, trial " << trial << (stereo ? " stereo" : " mono");
+      const RowMat Pa = Eigen::Map<const RowMat>(a.J[1].data(), rows, 3);
+      const RowMat Pb = Eigen::Map<const RowMat>(b.J[1].data(), rows, 3);
+      EXPECT_LT((Pa - Pb).cwiseAbs().maxCoeff(), 1e-9 * Pa.cwiseAbs().maxCoeff()) << "point block";
+    }
+  }
+}
+
 TEST(OptimizationCost, PointBehindTheCameraFailsTheResidual) {
   const PinholeParams cam = Cam();
   double pose[7];
