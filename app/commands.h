@@ -134,11 +134,11 @@ int RunFuse(const FuseArgs& args);
 // docs/experiments.md). Defaults are the settings the docs report.
 struct ConvergenceArgs {
   std::string out;
-  int instances = 200;                         ///< noisy instances fused, 1..N
-  double noise_voxels = 5.0;                   ///< depth noise sigma in voxels (thesis N(0, 5 tau))
-  double voxel_size_m = 0.01;                  ///< tau
-  double truncation_voxels = 0.0;              ///< mu / tau; 0 = max(3, 3 sigma / tau)
-  int rows = 16;                               ///< image rows (the extrusion along y)
+  int instances = 200;             ///< noisy instances fused, 1..N
+  double noise_voxels = 5.0;       ///< depth noise sigma in voxels (thesis N(0, 5 tau))
+  double voxel_size_m = 0.01;      ///< tau
+  double truncation_voxels = 0.0;  ///< mu / tau; 0 = max(3, 3 sigma / tau)
+  int rows = 16;                   ///< image rows (the extrusion along y)
   std::string integrators = "weighted,rls,rfusion";
   std::uint64_t seed = 1;
   bool no_plots = false;
@@ -166,7 +166,8 @@ struct NoiseRoomArgs {
   std::string integrators = "weighted,rls,rfusion";
   std::string resolution = "320x240";  ///< fx = 525 px scaled with the width
   double voxel_size_m = 0.02;
-  double truncation_voxels = 4.0;
+  /// mu / tau; 0 = per run from the first frame's depth noise (mapping::TruncationForNoise)
+  double truncation_voxels = 0.0;
   /// Disparity noise, pixels of this resolution; 0 = 0.3 px at 640 wide, scaled with the width
   /// (so sigma_z in metres does not depend on the resolution).
   double stereo_sigma_px = 0.0;

@@ -188,7 +188,9 @@ void AddExperimentCommand(CLI::App* app, ExperimentArgs* args) {
   room->add_option("--resolution", n.resolution, "WxH; fx = 525 px * W / 640")
       ->capture_default_str();
   room->add_option("--voxel-size", n.voxel_size_m, "Voxel edge tau, m")->capture_default_str();
-  room->add_option("--truncation-voxels", n.truncation_voxels, "Truncation mu in voxels")
+  room->add_option("--truncation-voxels", n.truncation_voxels,
+                   "Truncation mu in voxels; 0 = per run from the first frame's depth noise, "
+                   "max(4, 6 sigma) voxels")
       ->capture_default_str();
   room->add_option("--stereo-sigma-px", n.stereo_sigma_px,
                    "Disparity noise, px (0 = 0.3 px at 640 wide, scaled with the width)")

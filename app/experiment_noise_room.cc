@@ -24,6 +24,7 @@
 #include "io/synth/renderer.h"
 #include "io/synth/scene.h"
 #include "io/synth/trajectories.h"
+#include "mapping/depth_noise.h"
 #include "mapping/integrator.h"
 #include "mapping/mesh_extraction.h"
 #include "mapping/tsdf_grid.h"
@@ -82,8 +83,8 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
   if (!(args.voxel_size_m >= 0.002 && args.voxel_size_m <= 0.2)) {
     throw InputError(ErrorContext{"", 0, "--voxel-size"}, "must be in [0.002, 0.2] m");
   }
-  if (!(args.truncation_voxels >= 1.0)) {
-    throw InputError(ErrorContext{"", 0, "--truncation-voxels"}, "must be >= 1");
+  if (!(args.truncation_voxels == 0.0 || args.truncation_voxels >= 1.0)) {
+    throw InputError(ErrorContext{"", 0, "--truncation-voxels"}, "must be 0 (auto) or >= 1");
   }
   if (!(args.stereo_sigma_px >= 0.0)) {
     throw InputError(ErrorContext{"", 0, "--stereo-sigma-px"}, "must be >= 0 (0 = auto)");
@@ -151,7 +152,13 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
                                   noise_name.c_str(), trajectory_name.c_str(), frames);
         for (const std::string& name : names) {
           const auto integrator = mapping::MakeIntegrator(name, mapping::IntegratorOptions{});
-          mapping::TsdfGrid grid(grid_options);
+          mapping::TsdfGridOptions run_grid = grid_options;
+          if (args.truncation_voxels == 0.0) {  // auto: from the first frame's noise estimate
+            mapping::DepthNoiseEstimateOptions eo;
+            run_grid.truncation_m = mapping::TruncationForNoise(
+                mapping::EstimateDepthNoise(depth.front(), eo).sigma_m, tau);
+          }
+          mapping::TsdfGrid grid(run_grid);
           const auto start = std::chrono::steady_clock::now();
           for (std::size_t i = 0; i < traj.size(); ++i) {
             integrator->Integrate(depth[i], camera, traj[i].T_w_c, &grid);

@@ -18,12 +18,13 @@
 #include "io/dataset_reader.h"
 #include "io/json_io.h"
 #include "io/ply.h"
+#include "mapping/depth_noise.h"
 #include "mapping/integrator.h"
 #include "mapping/mesh_extraction.h"
 #include "mapping/sorf.h"
 #include "mapping/support_filter.h"
-#include "mapping/tvr_filter.h"
 #include "mapping/tsdf_grid.h"
+#include "mapping/tvr_filter.h"
 
 namespace dg::cli {
 
@@ -32,7 +33,8 @@ std::vector<ConfigKey> FuseConfigSchema() {
   return {
       {"integrator", T::kString, "rfusion", "weighted | rls | rfusion (ALGORITHMS.md §3-§5)"},
       {"voxel_size_m", T::kDouble, "0.02", "voxel edge, metres"},
-      {"truncation_m", T::kDouble, "0", "truncation distance mu, metres; 0 = 4 voxels"},
+      {"truncation_m", T::kDouble, "0",
+       "truncation distance mu, metres; 0 = max(4 voxels, 6 x the first frame's depth noise)"},
       {"truncation", T::kString, "linear", "linear | logistic (ALGORITHMS.md §2)"},
       {"logistic_k_per_m", T::kDouble, "0", "logistic k, 1/m; 0 = 4 / truncation_m"},
       {"weight_mode", T::kString, "constant", "constant | structured_light | stereo (§3)"},
@@ -175,9 +177,22 @@ int RunFuse(const FuseArgs& args) {
 
   mapping::TsdfGridOptions grid_options;
   grid_options.voxel_size_m = config.GetDouble("voxel_size_m");
-  grid_options.truncation_m = config.GetDouble("truncation_m") > 0.0
-                                  ? config.GetDouble("truncation_m")
-                                  : 4.0 * grid_options.voxel_size_m;
+  // truncation_m 0: from the depth noise of the first frame (docs/mapping.md "Truncation from the
+  // noise"), so that the band holds the noise.
+  double first_frame_noise_m = -1.0;
+  if (config.GetDouble("truncation_m") > 0.0) {
+    grid_options.truncation_m = config.GetDouble("truncation_m");
+  } else {
+    mapping::DepthNoiseEstimateOptions noise_options;
+    noise_options.min_depth_m = config.GetDouble("min_depth_m");
+    noise_options.max_depth_m = config.GetDouble("max_depth_m");
+    first_frame_noise_m =
+        info.num_frames > 0
+            ? mapping::EstimateDepthNoise(reader->Read(0).depth, noise_options).sigma_m
+            : 0.0;
+    grid_options.truncation_m =
+        mapping::TruncationForNoise(first_frame_noise_m, grid_options.voxel_size_m);
+  }
   grid_options.use_color = config.GetBool("use_color") && info.has_color;
   mapping::TsdfGrid grid(grid_options);
   const auto integrator =
@@ -307,6 +322,10 @@ int RunFuse(const FuseArgs& args) {
   report["integrator_parameters"] = mapping::DescribeOptions(integrator->options());
   report["voxel_size_m"] = grid.voxel_size_m();
   report["truncation_m"] = grid.truncation_m();
+  report["truncation_source"] = first_frame_noise_m < 0.0
+                                    ? std::string("config")
+                                    : "auto: max(4 voxels, 6 x the first frame's depth noise " +
+                                          std::to_string(1e3 * first_frame_noise_m) + " mm)";
   report["voxels"] = grid.ActiveVoxelCount();
   report["allocated_voxels"] = grid.AllocatedVoxelCount();
   report["bytes_per_voxel"] = grid.BytesPerVoxel();

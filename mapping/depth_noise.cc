@@ -35,7 +35,8 @@ void DepthNoiseEstimateOptions::Check() const {
   if (pixel_stride < 1) fail("pixel_stride", ">= 1", pixel_stride);
 }
 
-DepthNoiseEstimate EstimateDepthNoise(const cv::Mat& depth_m, const DepthNoiseEstimateOptions& options) {
+DepthNoiseEstimate EstimateDepthNoise(const cv::Mat& depth_m,
+                                      const DepthNoiseEstimateOptions& options) {
   options.Check();
   if (depth_m.type() != CV_32FC1) {
     throw InputError(ErrorContext{"", 0, "depth"}, "must be CV_32FC1 metres");
@@ -74,6 +75,11 @@ DepthNoiseEstimate EstimateDepthNoise(const cv::Mat& depth_m, const DepthNoiseEs
   estimate.sigma_m = rms / (TrimmedGaussianRms(options.kept_fraction) * std::sqrt(6.0));
   estimate.samples = e.size();
   return estimate;
+}
+
+double TruncationForNoise(double sigma_m, double voxel_size_m, double min_voxels,
+                          double noise_sigmas) {
+  return voxel_size_m * std::max(min_voxels, noise_sigmas * sigma_m / voxel_size_m);
 }
 
 }  // namespace dg::mapping

@@ -30,6 +30,15 @@ struct DepthNoiseEstimate {
 };
 
 /// depth_m: CV_32FC1, metres, NaN / 0 / outside [min, max] invalid. Runs in O(pixels / stride^2).
-DepthNoiseEstimate EstimateDepthNoise(const cv::Mat& depth_m, const DepthNoiseEstimateOptions& options);
+DepthNoiseEstimate EstimateDepthNoise(const cv::Mat& depth_m,
+                                      const DepthNoiseEstimateOptions& options);
+
+/// The truncation distance mu for depth noise sigma_m **[choice]** (docs/mapping.md "Truncation
+/// from the noise"): max(min_voxels, noise_sigmas * sigma_m / voxel) voxels, so that the band
+/// holds the noise (ALGORITHMS.md §2, §5: noise beyond mu is clamped and no prior acts on it).
+/// Defaults 4 voxels and 6 sigma: the noise-room truncation sweep (docs/experiments.md) had
+/// clean and Kinect depth best at 4 voxels and stereo noise (1.4 voxels median) at 12.
+double TruncationForNoise(double sigma_m, double voxel_size_m, double min_voxels = 4.0,
+                          double noise_sigmas = 6.0);
 
 }  // namespace dg::mapping

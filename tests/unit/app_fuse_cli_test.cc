@@ -200,3 +200,37 @@ TEST(FuseCliRealData, SevenScenesWithSuppliedPoses) {
 
 }  // namespace
 }  // namespace dg::test
+
+namespace dg::test {
+namespace {
+
+TEST(FuseCliTruncation, FollowsTheFirstFramesNoiseUnlessConfigured) {
+  // Gaussian depth noise of 2 cm at 2 cm voxels: the band must hold it, so mu = 6 sigma = 12 cm
+  // (3 voxels more than the 4-voxel floor); the clean room of the fixture above gets 8 cm.
+  TempDir dir;
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " synth --scene room --frames 2 --noise gaussian " +
+                           "--gaussian-sigma 0.02 --no-mesh --out " + dir / "noisy",
+                       &out),
+            0)
+      << out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " fuse --data " + dir / "noisy" + " --voxel-size 0.02 --out " +
+                           dir / "auto",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json r = Json(dir / "auto/report.json");
+  EXPECT_NEAR(r["truncation_m"].get<double>(), 0.12, 0.012);
+  EXPECT_THAT(r["truncation_source"].get<std::string>(), HasSubstr("auto"));
+  ASSERT_EQ(RunCommand(Dualgrid() + " fuse --data " + dir / "noisy" +
+                           " --voxel-size 0.02 --set truncation_m=0.1 --out " + dir / "set",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json s = Json(dir / "set/report.json");
+  EXPECT_DOUBLE_EQ(s["truncation_m"].get<double>(), 0.1);
+  EXPECT_EQ(s["truncation_source"], "config");
+}
+
+}  // namespace
+}  // namespace dg::test
