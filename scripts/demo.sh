@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # `make demo`: runs the main job on an embedded default.
-# The full pipeline (synthetic street -> VO -> fusion -> BA refresh) is not built yet (issues 5-7);
-# until it is, this demo honestly runs what exists: the synthetic world generator, fusion with
-# supplied poses (weighted and RFusion) evaluated against the ground-truth mesh, dataset
-# detection, and the trajectory evaluator on the real data in ../shared/data when present.
+# The full pipeline (synthetic street -> VO -> fusion -> BA refresh, `dualgrid run`) is not built
+# yet (issues 6-7); until it is, this demo honestly runs what exists: the synthetic world
+# generator, fusion with supplied poses (weighted and RFusion) evaluated against the ground-truth
+# mesh, dataset detection, the stereo visual odometry on real KITTI, and the trajectory evaluator
+# on the real data in ../shared/data when present.
 set -euo pipefail
 build_dir=${1:-build}
 bin="$build_dir/bin/dualgrid"
@@ -13,8 +14,9 @@ out=${DG_DEMO_OUT:-$root/out/demo}
 mkdir -p "$out"
 
 echo "== dualgrid demo =="
-echo "NOTE: tracking and drift correction (track, run) are not implemented yet; this demo shows"
-echo "      what exists today: synthetic data, fusion with supplied poses, evaluation."
+echo "NOTE: drift correction and the whole system ('dualgrid run') are not implemented yet; this"
+echo "      demo shows what exists today: synthetic data, fusion with supplied poses, the visual"
+echo "      odometry front end on KITTI, evaluation."
 echo
 echo "-- 1. a synthetic ICL-NUIM-like room: 60 RGB-D frames with Kinect noise and 1 % outliers"
 "$bin" synth --scene room --frames 60 --noise kinect --outliers 0.01 --out "$out/room"
@@ -36,9 +38,16 @@ for name in kitti-06-stereo-51 7scenes-redkitchen-500; do
     "$bin" info --data "$data/$name"
   fi
 done
+if [ -d "$data/kitti-06-stereo-51" ]; then
+  echo
+  echo "-- 4. stereo visual odometry on real KITTI 06 (51 frames), evaluated against its poses"
+  "$bin" track --data "$data/kitti-06-stereo-51" --out "$out/track_kitti06" 2>/dev/null
+  "$bin" eval traj --gt "$data/kitti-06-stereo-51/poses.txt" \
+    --est "$out/track_kitti06/trajectory.kitti.txt" --out "$out/eval_track_kitti06"
+fi
 if [ -f "$data/trajectories/KITTI_00_ORB.txt" ]; then
   echo
-  echo "-- 4. trajectory evaluation: ORB-SLAM2 on KITTI 00 against ground truth (KITTI devkit metric)"
+  echo "-- 5. trajectory evaluation: ORB-SLAM2 on KITTI 00 against ground truth (KITTI devkit metric)"
   "$bin" eval traj --gt "$data/trajectories/KITTI_00_gt.txt" --est "$data/trajectories/KITTI_00_ORB.txt" \
     --out "$out/eval_kitti00"
 fi
@@ -48,4 +57,5 @@ if "$bin" run 2>&1; then :; else echo "(exit code $?: not implemented yet, as it
 echo
 echo "Outputs in $out: room/ (rgb, depth, outlier labels, gt_mesh.ply, synth.json),"
 echo "  fused_*/ (mesh.ply, map.vdb, report.json), eval_*/ (surface.json, heatmap.ply, plots),"
+echo "  track_kitti06/ (trajectory.kitti.txt, trajectory.tum.txt, report.json), eval_track_kitti06/,"
 echo "  eval_kitti00/ (traj.json, traj_top.png, traj_error.png)"
