@@ -16,6 +16,8 @@ JOBS ?= $(shell nproc)
 CMAKE_ARGS ?=
 CTEST_ARGS ?=
 ASAN_BUILD_DIR ?= build-asan
+# Targets of the sanitizer build (default all); ctest then runs the tests of the executables built.
+ASAN_TARGETS ?= all
 # ctest -E regex of tests left out of the sanitizer run (docs/reliability.md says why).
 ASAN_CTEST_EXCLUDE ?=
 FUZZ_SECONDS ?= 30
@@ -46,11 +48,11 @@ test: build
 # libstdc++'s <regex>; `make test DG_WERROR=ON` enforces warnings on the same sources.
 test-asan: deps
 	cmake -S . -B $(ASAN_BUILD_DIR) -DCMAKE_BUILD_TYPE=$(BUILD_TYPE) -DDG_WERROR=OFF -DDG_ASAN=ON $(CMAKE_ARGS)
-	cmake --build $(ASAN_BUILD_DIR) -j $(JOBS)
+	cmake --build $(ASAN_BUILD_DIR) -j $(JOBS) --target $(ASAN_TARGETS)
 	cd $(ASAN_BUILD_DIR) && \
 	  ASAN_OPTIONS=abort_on_error=0:detect_leaks=1:strict_string_checks=1 \
 	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-	  ctest --output-on-failure -j $(JOBS) $(if $(ASAN_CTEST_EXCLUDE),-E '$(ASAN_CTEST_EXCLUDE)') $(CTEST_ARGS)
+	  ctest --output-on-failure -j $(JOBS) -E '_NOT_BUILT$(if $(ASAN_CTEST_EXCLUDE),|$(ASAN_CTEST_EXCLUDE))' $(CTEST_ARGS)
 
 fuzz:
 	@scripts/fuzz.sh $(FUZZ_SECONDS)
