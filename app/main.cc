@@ -88,7 +88,8 @@ int main(int argc, char** argv) {
     if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_filters_args.command->parsed()) return dg::cli::RunBenchFilters(bench_filters_args);
-    if (bench_tracking_args.command->parsed()) return dg::cli::RunBenchTracking(bench_tracking_args);
+    if (bench_tracking_args.command->parsed())
+      return dg::cli::RunBenchTracking(bench_tracking_args);
     if (bench_args.render->parsed() || bench_args.sorf->parsed() ||
         bench_args.integrate->parsed() ||
         std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),

@@ -60,9 +60,9 @@ TEST(DepthNoise, EmptyAndBadInput) {
 }
 
 TEST(DepthNoise, TruncationHoldsTheNoise) {
-  EXPECT_DOUBLE_EQ(TruncationForNoise(0.0, 0.02), 0.08);    // clean: the 4-voxel floor
-  EXPECT_DOUBLE_EQ(TruncationForNoise(0.01, 0.02), 0.08);   // 6 sigma = 6 cm < 8 cm
-  EXPECT_DOUBLE_EQ(TruncationForNoise(0.03, 0.02), 0.18);   // 6 sigma = 18 cm
+  EXPECT_DOUBLE_EQ(TruncationForNoise(0.0, 0.02), 0.08);   // clean: the 4-voxel floor
+  EXPECT_DOUBLE_EQ(TruncationForNoise(0.01, 0.02), 0.08);  // 6 sigma = 6 cm < 8 cm
+  EXPECT_DOUBLE_EQ(TruncationForNoise(0.03, 0.02), 0.18);  // 6 sigma = 18 cm
   EXPECT_DOUBLE_EQ(TruncationForNoise(0.03, 0.02, 2.0, 3.0), 0.09);
 }
 
