@@ -105,19 +105,28 @@ void Config::LoadFile(const std::string& path) {
   std::function<void(const YAML::Node&, const std::string&)> walk = [&](const YAML::Node& node,
                                                                         const std::string& prefix) {
     for (const auto& kv : node) {
-      const std::string key = prefix + kv.first.as<std::string>();
       const int line = kv.first.Mark().line + 1;
+      // A complex key ("? {a: 1}: ...") or an alias to one is valid YAML but never a config key.
+      if (!kv.first.IsScalar()) {
+        throw InputError(ErrorContext{path, line, prefix + "?"},
+                         "a key must be a plain name, not a mapping or a list");
+      }
+      const std::string key = prefix + kv.first.Scalar();
       if (kv.second.IsMap()) {
         walk(kv.second, key + ".");
       } else if (kv.second.IsScalar()) {
-        Assign(key, kv.second.as<std::string>(), path, line, path + ":" + std::to_string(line));
+        Assign(key, kv.second.Scalar(), path, line, path + ":" + std::to_string(line));
       } else {
         Find(key, path, line);  // unknown keys first, then the shape
         throw InputError(ErrorContext{path, line, key}, "expected a single value");
       }
     }
   };
-  walk(root, "");
+  try {
+    walk(root, "");
+  } catch (const YAML::Exception& e) {  // anything yaml-cpp rejects while walking is bad input
+    throw InputError(path, e.mark.line + 1, "YAML error: " + e.msg);
+  }
 }
 
 void Config::Set(const std::string& assignment) {

@@ -74,6 +74,11 @@ TEST(Config, WrongTypesAndMalformedInput) {
   test::WriteTextFile(dir / "f.yaml", "integrator: rls\n  bad: indent\n");
   EXPECT_THAT(ErrorOf([&] { c.LoadFile(dir / "f.yaml"); }), HasSubstr("f.yaml:"));
   EXPECT_THAT(ErrorOf([&] { c.LoadFile(dir / "missing.yaml"); }), HasSubstr("missing.yaml"));
+  // Found by fuzz_config (CI, 2026-12-13): a complex key used to escape as YAML::BadConversion.
+  test::WriteTextFile(dir / "g.yaml", "voxel_size_m:\n ? min_weight: 4.\n");
+  EXPECT_THAT(ErrorOf([&] { c.LoadFile(dir / "g.yaml"); }), HasSubstr("plain name"));
+  test::WriteTextFile(dir / "h.yaml", "? [a, b]\n: 1\n");
+  EXPECT_THAT(ErrorOf([&] { c.LoadFile(dir / "h.yaml"); }), HasSubstr("h.yaml:1"));
   EXPECT_THAT(ErrorOf([&] { c.Set("voxel_size_m"); }), HasSubstr("key=value"));
   EXPECT_THAT(ErrorOf([&] { c.Set("nokey=1"); }), HasSubstr("nokey"));
   EXPECT_THAT(ErrorOf([&] { c.Set("voxel_size_m=nan"); }), HasSubstr("expected a number"));

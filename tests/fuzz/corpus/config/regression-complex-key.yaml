@@ -1,0 +1,2 @@
+ize_m:
+ ? min_weight: 4.
