@@ -84,6 +84,34 @@ void IntegratorOptions::Check() const {
   }
 }
 
+PoseUncertainty PoseUncertainty::FromCovariance(const Eigen::Matrix<double, 6, 6>& covariance) {
+  if (!covariance.allFinite()) {
+    throw InputError(ErrorContext{"", 0, "pose_covariance"}, "has a non-finite entry");
+  }
+  // ALGORITHMS.md §13, first version: mean per-axis variances of xi = (rotation, translation).
+  const double rotation_variance = covariance.topLeftCorner<3, 3>().trace() / 3.0;
+  const double translation_variance = covariance.bottomRightCorner<3, 3>().trace() / 3.0;
+  if (rotation_variance < 0.0 || translation_variance < 0.0) {
+    throw InputError(ErrorContext{"", 0, "pose_covariance"},
+                     "must be positive semi-definite, got a negative trace (rotation " +
+                         Num(3.0 * rotation_variance) + " rad^2, translation " +
+                         Num(3.0 * translation_variance) + " m^2)");
+  }
+  PoseUncertainty p;
+  p.rotation_sigma_rad = std::sqrt(rotation_variance);
+  p.translation_sigma_m = std::sqrt(translation_variance);
+  return p;
+}
+
+void PoseUncertainty::Check() const {
+  if (!std::isfinite(translation_sigma_m) || translation_sigma_m < 0.0 ||
+      !std::isfinite(rotation_sigma_rad) || rotation_sigma_rad < 0.0) {
+    throw InputError(ErrorContext{"", 0, "pose_uncertainty"},
+                     "translation_sigma_m and rotation_sigma_rad must be finite and >= 0, got " +
+                         Num(translation_sigma_m) + " m, " + Num(rotation_sigma_rad) + " rad");
+  }
+}
+
 const char* ToString(TruncationKind kind) {
   return kind == TruncationKind::kLogistic ? "logistic" : "linear";
 }
@@ -132,6 +160,7 @@ std::string DescribeOptions(const IntegratorOptions& o) {
   add("stereo_disparity_sigma_px", Num(o.stereo_disparity_sigma_px));
   add("stereo_baseline_m", Num(o.stereo_baseline_m));
   add("weight_by_view_angle", o.weight_by_view_angle ? "true" : "false");
+  add("pose_aware_weights", o.pose_aware_weights ? "true" : "false");
   add("max_weight", Num(o.max_weight));
   add("min_depth_m", Num(o.min_depth_m));
   add("max_depth_m", Num(o.max_depth_m));
@@ -156,20 +185,34 @@ double TruncatedDistance(const IntegratorOptions& options, double d_m, double tr
   return std::clamp(d_m / truncation_m, -1.0, 1.0);
 }
 
+double DepthSigma(const IntegratorOptions& options, double z_m, double fx_px) {
+  switch (options.weight_mode) {
+    case WeightMode::kStructuredLight:
+      return 0.0012 + 0.0019 * (z_m - 0.4) * (z_m - 0.4);  // Nguyen et al. 2012, §1
+    case WeightMode::kStereo:
+      return z_m * z_m * options.stereo_disparity_sigma_px / (fx_px * options.stereo_baseline_m);
+    case WeightMode::kConstant:
+      break;
+  }
+  // w = constant_weight = (sigma_ref / sigma_z)^2.
+  return options.noise_reference_sigma_m / std::sqrt(options.constant_weight);
+}
+
 double MeasurementWeight(const IntegratorOptions& options, double z_m, double fx_px,
-                         double cos_theta) {
+                         double cos_theta, const PoseUncertainty& pose) {
   double w = options.constant_weight;
   if (options.weight_mode != WeightMode::kConstant) {
-    double sigma_m = 0.0;
-    if (options.weight_mode == WeightMode::kStructuredLight) {
-      sigma_m = 0.0012 + 0.0019 * (z_m - 0.4) * (z_m - 0.4);  // Nguyen et al. 2012, §1
-    } else {
-      sigma_m = z_m * z_m * options.stereo_disparity_sigma_px / (fx_px * options.stereo_baseline_m);
-    }
-    const double ratio = options.noise_reference_sigma_m / sigma_m;
+    const double ratio = options.noise_reference_sigma_m / DepthSigma(options, z_m, fx_px);
     w = ratio * ratio;
   }
   if (options.weight_by_view_angle) w *= std::max(cos_theta, 0.0);
+  if (options.pose_aware_weights && !pose.IsZero()) {
+    // ALGORITHMS.md §13: sigma_v^2 = sigma_z(z)^2 + sigma_t^2 + (z sigma_theta)^2, and
+    // w = (sigma_ref / sigma_v)^2 = plain w * sigma_z^2 / sigma_v^2.
+    const double sigma_z = DepthSigma(options, z_m, fx_px);
+    const double variance_z = sigma_z * sigma_z;
+    w *= variance_z / (variance_z + pose.VarianceAt(z_m));
+  }
   return w;
 }
 

@@ -8,6 +8,7 @@
 // into (D, W) by the integrator's rule. Live fusion and re-fusion run the same code on
 // different grids.
 
+#include <Eigen/Core>
 #include <memory>
 #include <opencv2/core/mat.hpp>
 #include <string>
@@ -48,6 +49,13 @@ struct IntegratorOptions {
   /// from the depth image (central differences; 1 where no normal can be estimated).
   bool weight_by_view_angle = false;
 
+  /// Pose-error-aware weights (ALGORITHMS.md §13, docs/mapping.md "Pose-error-aware fusion"):
+  /// w <- w sigma_z(z)^2 / (sigma_z(z)^2 + sigma_t^2 + (z sigma_theta)^2), the pose uncertainty
+  /// (sigma_t metres, sigma_theta radians) given per Integrate call (PoseUncertainty), sigma_z(z)
+  /// the depth noise the plain weight stands for (DepthSigma). Off (or a zero PoseUncertainty):
+  /// the plain weights, bit for bit.
+  bool pose_aware_weights = false;
+
   double max_weight = 1e4;    ///< W_max: W <- min(W + w, W_max) (> 0)
   double min_depth_m = 0.1;   ///< depths below are invalid, metres (>= 0)
   double max_depth_m = 10.0;  ///< depths above are invalid, metres (> min_depth_m)
@@ -87,6 +95,31 @@ struct IntegratorOptions {
   void Check() const;
 };
 
+/// The pose uncertainty of the frame being fused (ALGORITHMS.md §13), for pose_aware_weights.
+/// First version: isotropic, sigma_t^2 and sigma_theta^2 are mean per-axis variances, so that
+/// sigma_t^2 + (z sigma_theta)^2 is the variance of a point's displacement at depth z along a
+/// direction across the ray (cross-covariances ignored; see FromCovariance).
+struct PoseUncertainty {
+  double translation_sigma_m = 0.0;  ///< sigma_t, metres (finite, >= 0)
+  double rotation_sigma_rad = 0.0;   ///< sigma_theta, radians (finite, >= 0)
+
+  /// From the 6x6 covariance of xi = (rotation rad, translation m) in the camera frame,
+  /// T_w_c_true = T_w_c Exp(xi) (tracking::TrackingResult::covariance, Ceres BA covariance):
+  /// sigma_theta^2 = trace(C_rr) / 3, sigma_t^2 = trace(C_tt) / 3 (traces, not the projection on
+  /// the ray: a rotation moves a point at depth z by z |omega| across the ray, never along it,
+  /// yet that moves every slanted surface). Throws InputError (key "pose_covariance") when an
+  /// entry is not finite or a trace is negative.
+  static PoseUncertainty FromCovariance(const Eigen::Matrix<double, 6, 6>& covariance);
+  bool IsZero() const { return translation_sigma_m == 0.0 && rotation_sigma_rad == 0.0; }
+  /// sigma_t^2 + (z sigma_theta)^2, square metres.
+  double VarianceAt(double z_m) const {
+    return translation_sigma_m * translation_sigma_m +
+           z_m * z_m * rotation_sigma_rad * rotation_sigma_rad;
+  }
+  /// Throws InputError (key "pose_uncertainty") unless both sigmas are finite and >= 0.
+  void Check() const;
+};
+
 const char* ToString(TruncationKind kind);  ///< "linear", "logistic"
 const char* ToString(WeightMode mode);      ///< "constant", "structured_light", "stereo"
 /// Inverse of ToString; throws InputError(key) listing the accepted names.
@@ -98,10 +131,17 @@ std::string DescribeOptions(const IntegratorOptions& options);
 
 /// The truncated measurement D^ for signed distance d_m (ALGORITHMS.md §2).
 double TruncatedDistance(const IntegratorOptions& options, double d_m, double truncation_m);
+/// The depth noise sigma_z(z) a plain weight stands for, metres: the sensor model of the noise
+/// modes (§1), and for kConstant sigma_ref / sqrt(constant_weight), so that every plain weight
+/// is w = (sigma_ref / sigma_z)^2 (times cos theta with weight_by_view_angle).
+double DepthSigma(const IntegratorOptions& options, double z_m, double fx_px);
 /// The measurement weight w for depth z_m (ALGORITHMS.md §1, §3); fx_px is the camera's focal
-/// length (kStereo), cos_theta the view-angle cosine (used when weight_by_view_angle).
+/// length (kStereo), cos_theta the view-angle cosine (used when weight_by_view_angle). With
+/// pose_aware_weights and a non-zero `pose` it is multiplied by sigma_z^2 / (sigma_z^2 +
+/// pose.VarianceAt(z)) (§13), i.e. w = (sigma_ref / sigma_v)^2 with sigma_v^2 = sigma_z^2 +
+/// sigma_t^2 + (z sigma_theta)^2; otherwise it is the plain weight exactly.
 double MeasurementWeight(const IntegratorOptions& options, double z_m, double fx_px,
-                         double cos_theta = 1.0);
+                         double cos_theta = 1.0, const PoseUncertainty& pose = {});
 
 class Integrator {
  public:
@@ -118,11 +158,14 @@ class Integrator {
   /// depth_m: CV_32FC1, camera.width x camera.height, metres along the optical axis, NaN / 0 /
   /// outside [min_depth_m, max_depth_m] = invalid. color: empty or CV_8UC3 BGR of the same size
   /// (used when the grid has colour). T_w_c maps camera to world. Sets the grid metadata
-  /// "integrator" and "integrator_parameters". Throws InputError (key "depth", "color" or a
-  /// camera field) for malformed input. The integrator keeps no per-call state: one instance
-  /// may serve several grids, one call at a time per grid (the grid's single writer).
+  /// "integrator" and "integrator_parameters". pose_uncertainty: of T_w_c, used with
+  /// pose_aware_weights (§13); the default (zero) fuses with the plain weights. Throws InputError
+  /// (key "depth", "color", "pose_uncertainty" or a camera field) for malformed input. The
+  /// integrator keeps no per-call state: one instance may serve several grids, one call at a
+  /// time per grid (the grid's single writer).
   virtual void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
-                         TsdfGrid* grid, const cv::Mat& color = {}) = 0;
+                         TsdfGrid* grid, const cv::Mat& color = {},
+                         const PoseUncertainty& pose_uncertainty = {}) = 0;
 
  protected:
   IntegratorOptions options_;

@@ -163,8 +163,9 @@ void WalkSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b, KeyCollecto
 
 PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& depth_m,
                            const Camera& camera, const Pose& T_w_c, const cv::Mat& color,
-                           const TsdfGrid& grid) {
+                           const TsdfGrid& grid, const PoseUncertainty& pose) {
   camera.Check("camera");
+  pose.Check();
   if (depth_m.type() != CV_32FC1 || depth_m.cols != camera.width || depth_m.rows != camera.height) {
     throw InputError(ErrorContext{"", 0, "depth"},
                      "expected a CV_32FC1 image of " + std::to_string(camera.width) + "x" +
@@ -211,8 +212,10 @@ PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& dept
     }
   });
 
+  // Zero pose uncertainty keeps the plain weights (and the constant path) exactly.
+  const bool pose_aware = options.pose_aware_weights && !pose.IsZero();
   const bool per_pixel =
-      options.weight_mode != WeightMode::kConstant || options.weight_by_view_angle;
+      options.weight_mode != WeightMode::kConstant || options.weight_by_view_angle || pose_aware;
   if (per_pixel) {
     f.weight.assign(pixels, 0.0f);
     tbb::parallel_for(tbb::blocked_range<int>(0, f.height, 16), [&](const auto& rows) {
@@ -224,7 +227,8 @@ PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& dept
           const double cos_theta = options.weight_by_view_angle
                                        ? ViewCosine(f.depth_m, f.width, f.height, camera, u, v)
                                        : 1.0;
-          f.weight[i] = static_cast<float>(MeasurementWeight(options, z, camera.fx, cos_theta));
+          f.weight[i] =
+              static_cast<float>(MeasurementWeight(options, z, camera.fx, cos_theta, pose));
         }
       }
     });

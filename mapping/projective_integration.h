@@ -41,11 +41,12 @@ struct PreparedFrame {
   float logistic_k_per_m = 0.0f;  ///< resolved (never 0 when kLogistic)
 };
 
-/// Checks the inputs (InputError with key "depth", "color" or a camera field) and computes the
-/// per-pixel depth and weight images.
+/// Checks the inputs (InputError with key "depth", "color", "pose_uncertainty" or a camera
+/// field) and computes the per-pixel depth and weight images; with pose_aware_weights and a
+/// non-zero `pose` the weights are MeasurementWeight(..., pose) (ALGORITHMS.md §13).
 PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& depth_m,
                            const Camera& camera, const Pose& T_w_c, const cv::Mat& color,
-                           const TsdfGrid& grid);
+                           const TsdfGrid& grid, const PoseUncertainty& pose = {});
 
 /// The leaves of one block in the three trees (color null without a colour grid).
 struct BlockRefs {

@@ -281,28 +281,31 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
 RFusionIntegrator::RFusionIntegrator(const IntegratorOptions& options) : Integrator(options) {}
 
 void RFusionIntegrator::Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
-                                  TsdfGrid* grid, const cv::Mat& color) {
-  Run(false, depth_m, camera, T_w_c, grid, color, nullptr);
+                                  TsdfGrid* grid, const cv::Mat& color,
+                                  const PoseUncertainty& pose_uncertainty) {
+  Run(false, depth_m, camera, T_w_c, grid, color, nullptr, pose_uncertainty);
 }
 
 void RFusionIntegrator::IntegrateWithStats(const cv::Mat& depth_m, const Camera& camera,
                                            const Pose& T_w_c, TsdfGrid* grid, const cv::Mat& color,
-                                           RFusionStats* stats) const {
-  Run(false, depth_m, camera, T_w_c, grid, color, stats);
+                                           RFusionStats* stats,
+                                           const PoseUncertainty& pose_uncertainty) const {
+  Run(false, depth_m, camera, T_w_c, grid, color, stats, pose_uncertainty);
 }
 
 void RFusionIntegrator::IntegrateExact(const cv::Mat& depth_m, const Camera& camera,
                                        const Pose& T_w_c, TsdfGrid* grid, const cv::Mat& color,
-                                       RFusionStats* stats) const {
-  Run(true, depth_m, camera, T_w_c, grid, color, stats);
+                                       RFusionStats* stats,
+                                       const PoseUncertainty& pose_uncertainty) const {
+  Run(true, depth_m, camera, T_w_c, grid, color, stats, pose_uncertainty);
 }
 
 void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& camera,
                             const Pose& T_w_c, TsdfGrid* grid, const cv::Mat& color,
-                            RFusionStats* stats) const {
+                            RFusionStats* stats, const PoseUncertainty& pose_uncertainty) const {
   assert(grid != nullptr);
   const internal::PreparedFrame frame =
-      internal::PrepareFrame(options_, depth_m, camera, T_w_c, color, *grid);
+      internal::PrepareFrame(options_, depth_m, camera, T_w_c, color, *grid, pose_uncertainty);
   const std::vector<internal::BlockRefs> refs = internal::AllocateBlocks(frame, grid);
   const std::size_t frame_blocks = refs.size();
 

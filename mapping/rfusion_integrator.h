@@ -46,19 +46,21 @@ class RFusionIntegrator : public Integrator {
   std::string Name() const override { return "rfusion"; }
   /// Per-block Gauss-Seidel solve (rfusion_iterations sweeps), see the file comment.
   void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c, TsdfGrid* grid,
-                 const cv::Mat& color = {}) override;
+                 const cv::Mat& color = {}, const PoseUncertainty& pose_uncertainty = {}) override;
   /// Integrate, reporting the solve's figures in `stats` (may be null).
   void IntegrateWithStats(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
-                          TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats) const;
+                          TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats,
+                          const PoseUncertainty& pose_uncertainty = {}) const;
   /// The same frame update with the exact minimiser (one sparse LDLT over all of S, double
   /// precision). Memory and time grow quickly with |S|: tests and tiny grids only.
   void IntegrateExact(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
-                      TsdfGrid* grid, const cv::Mat& color = {},
-                      RFusionStats* stats = nullptr) const;
+                      TsdfGrid* grid, const cv::Mat& color = {}, RFusionStats* stats = nullptr,
+                      const PoseUncertainty& pose_uncertainty = {}) const;
 
  private:
   void Run(bool exact, const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
-           TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats) const;
+           TsdfGrid* grid, const cv::Mat& color, RFusionStats* stats,
+           const PoseUncertainty& pose_uncertainty) const;
 };
 
 }  // namespace dg::mapping

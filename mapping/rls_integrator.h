@@ -20,7 +20,7 @@ class RlsIntegrator : public Integrator {
   explicit RlsIntegrator(const IntegratorOptions& options);
   std::string Name() const override { return "rls"; }
   void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c, TsdfGrid* grid,
-                 const cv::Mat& color = {}) override;
+                 const cv::Mat& color = {}, const PoseUncertainty& pose_uncertainty = {}) override;
 
   /// On-demand gain reset (thesis Fig. 5.5): P <- max(P, 1 / rls_reset_weight) for every observed
   /// voxel of `grid`, i.e. W <- min(W, rls_reset_weight). The estimates D stay; the next

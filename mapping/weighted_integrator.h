@@ -15,7 +15,7 @@ class WeightedIntegrator : public Integrator {
   explicit WeightedIntegrator(const IntegratorOptions& options);
   std::string Name() const override { return "weighted"; }
   void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c, TsdfGrid* grid,
-                 const cv::Mat& color = {}) override;
+                 const cv::Mat& color = {}, const PoseUncertainty& pose_uncertainty = {}) override;
 };
 
 }  // namespace dg::mapping
