@@ -182,6 +182,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
     const double sigma_z = z * z * options_.sigma_px * scale / (cam.fx * cam.baseline_m);
     return 1.0 / (sigma_z * sigma_z);
   };
+  // Landmark associated with each left keypoint (for the keyframe's KeyframeFeatures).
+  std::vector<LandmarkId> kp_landmark(left.size());
   // Creates landmarks from keypoints with a 3-D point that are not in `taken`.
   auto create_landmarks = [&](const Pose& T_w_c, const std::vector<int>& taken) {
     int created = 0;
@@ -200,6 +202,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
       l.found = 1;
       l.weight = measurement_weight(p_c.z(), KeypointScale(left.keypoints[k]));
       const LandmarkId id = s.map.Add(l);
+      kp_landmark[k] = id;
       result.new_landmarks.push_back({id, l.p_w});
       result.observations.push_back({id, left.keypoints[k].pt.x, left.keypoints[k].pt.y,
                                      sp.u_right[k], left.keypoints[k].octave});
@@ -214,6 +217,11 @@ TrackingResult Tracker::Track(const Frame& frame) {
     s.T_w_kf = T_w_c;
     s.kf_reference = reference;
     s.last_kf_frame = fi;
+    KeyframeFeatures& kf = result.keyframe_features;
+    kf.keypoints = left.keypoints;
+    kf.descriptors = left.descriptors;
+    kf.points_c = sp.p_c;
+    kf.landmarks = kp_landmark;
   };
   auto restart_map = [&](const Pose& T_w_c) {
     s.map.Clear();
@@ -232,6 +240,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
       s.map.Clear();
       result.new_landmarks.clear();
       result.observations.clear();
+      result.keyframe_features.landmarks.assign(left.size(), LandmarkId());
     }
     s.ever_initialized = s.ever_initialized || s.initialized;
     result.status = s.initialized ? TrackingStatus::kInitialized : TrackingStatus::kLost;
@@ -438,6 +447,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
     std::memcpy(l.descriptor.data(), left.descriptors.ptr<unsigned char>(static_cast<int>(k)), 32);
     l.octave = left.keypoints[k].octave;
     taken[k] = kp_to_lm[k];
+    kp_landmark[k] = l.id;
     result.observations.push_back(
         {l.id, left.keypoints[k].pt.x, left.keypoints[k].pt.y, sp.u_right[k], l.octave});
   }

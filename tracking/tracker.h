@@ -16,6 +16,7 @@
 #include "core/pose.h"
 #include "core/timing.h"
 #include "tracking/features.h"
+#include "tracking/keyframe_features.h"
 #include "tracking/local_map.h"
 #include "tracking/pose_estimation.h"
 #include "tracking/stereo_matcher.h"
@@ -119,6 +120,7 @@ struct TrackingResult {
   int matches = 0;         ///< temporal matches before the pose
   int inliers = 0;         ///< after refinement
   bool ransac_ok = false;
+  KeyframeFeatures keyframe_features;  ///< on keyframes only
 };
 
 class Tracker {

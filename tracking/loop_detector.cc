@@ -1,0 +1,225 @@
+#include "tracking/loop_detector.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <unordered_map>
+
+#include "core/error.h"
+#include "tracking/features.h"
+
+namespace dg::tracking {
+
+void LoopDetectorOptions::Check() const {
+  ransac.Check();
+  refine.Check();
+  auto fail = [](const char* key, const char* what) {
+    throw InputError(ErrorContext{"", 0, key}, what);
+  };
+  if (temporal_window_keyframes < 0) fail("loop.temporal_window_keyframes", "must be >= 0");
+  if (neighbour_keyframes < 0) fail("loop.neighbour_keyframes", "must be >= 0");
+  if (!(min_score_ratio >= 0.0)) fail("loop.min_score_ratio", "must be >= 0");
+  if (!(min_score >= 0.0 && min_score <= 1.0)) fail("loop.min_score", "must be in [0, 1]");
+  if (max_candidates < 1) fail("loop.max_candidates", "must be >= 1");
+  if (match_max_distance < 0 || match_max_distance > 256)
+    fail("loop.match_max_distance", "must be 0..256");
+  if (!(match_ratio > 0.0 && match_ratio <= 1.0)) fail("loop.match_ratio", "must be in (0, 1]");
+  if (min_matches < 4) fail("loop.min_matches", "must be >= 4");
+  if (min_inliers < 4) fail("loop.min_inliers", "must be >= 4");
+}
+
+namespace {
+
+// The part of a keyframe a later query is verified against: its keypoints with a 3-D point.
+struct StoredKeyframe {
+  KeyframeId id;
+  cv::Mat descriptors;                    // one row per stored point
+  std::vector<Eigen::Vector3d> points_c;  // keyframe camera frame, metres
+  std::vector<int> keypoint;              // index into the keyframe's features
+};
+
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+StoredKeyframe Store(KeyframeId id, const KeyframeFeatures& f) {
+  StoredKeyframe s;
+  s.id = id;
+  std::vector<int> rows;
+  for (std::size_t k = 0; k < f.size() && k < f.points_c.size(); ++k)
+    if (f.points_c[k].allFinite()) rows.push_back(static_cast<int>(k));
+  s.descriptors.create(static_cast<int>(rows.size()), 32, CV_8UC1);
+  for (std::size_t r = 0; r < rows.size(); ++r) {
+    f.descriptors.row(rows[r]).copyTo(s.descriptors.row(static_cast<int>(r)));
+    s.points_c.push_back(f.points_c[static_cast<std::size_t>(rows[r])]);
+  }
+  s.keypoint = std::move(rows);
+  return s;
+}
+
+}  // namespace
+
+struct LoopDetector::Impl {
+  explicit Impl(std::shared_ptr<const Vocabulary> v) : vocabulary(v), database(std::move(v)) {}
+  std::shared_ptr<const Vocabulary> vocabulary;
+  PlaceDatabase database;
+  std::vector<StoredKeyframe> keyframes;  // in the order processed (increasing ids)
+  std::unordered_map<KeyframeId, std::size_t> index;
+};
+
+LoopDetector::LoopDetector(const LoopDetectorOptions& options,
+                           std::shared_ptr<const Vocabulary> vocabulary,
+                           const PinholeParams& camera)
+    : options_(options), camera_(camera) {
+  options_.Check();
+  if (!vocabulary || vocabulary->words() == 0)
+    throw InputError(ErrorContext{"", 0, "loop.vocabulary"},
+                     "the loop detector needs a vocabulary");
+  impl_ = std::make_unique<Impl>(std::move(vocabulary));
+}
+
+LoopDetector::~LoopDetector() = default;
+LoopDetector::LoopDetector(LoopDetector&&) noexcept = default;
+LoopDetector& LoopDetector::operator=(LoopDetector&&) noexcept = default;
+
+const PlaceDatabase& LoopDetector::database() const { return impl_->database; }
+
+std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
+                                                   const KeyframeFeatures& features) {
+  const auto start = std::chrono::steady_clock::now();
+  const double cpu_start = ThreadCpuMs();
+  ++stats_.queries;
+  const BowVector bow = impl_->vocabulary->Transform(features.descriptors);
+
+  // Reference score: the best of the query's recent neighbours (DBoW2 normalises by the score of
+  // the previous image, ORB-SLAM by the covisible keyframes').
+  double reference = 0.0;
+  const std::size_t n = impl_->keyframes.size();
+  for (std::size_t i = 0; i < static_cast<std::size_t>(options_.neighbour_keyframes) && i < n;
+       ++i) {
+    const BowVector* b = impl_->database.Find(impl_->keyframes[n - 1 - i].id);
+    if (b != nullptr) reference = std::max(reference, BowScore(bow, *b));
+  }
+  const double threshold = std::max(options_.min_score, options_.min_score_ratio * reference);
+
+  std::optional<LoopCandidate> loop;
+  const std::int64_t newest = id.value() - options_.temporal_window_keyframes - 1;
+  bool any = false;
+  if (newest >= 0) {
+    const std::vector<PlaceMatch> matches = impl_->database.Query(
+        bow, static_cast<std::size_t>(options_.max_candidates), KeyframeId(newest));
+    for (const PlaceMatch& m : matches) {
+      if (m.score < threshold) break;  // best first
+      any = true;
+      loop = Verify(id, features, m.keyframe, m.score);
+      if (loop) break;
+    }
+  }
+  if (!any) ++stats_.no_candidate;
+  if (loop) ++stats_.accepted;
+
+  impl_->database.Add(id, bow);
+  impl_->index[id] = impl_->keyframes.size();
+  impl_->keyframes.push_back(Store(id, features));
+  stats_.query_ms_total +=
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  stats_.query_cpu_ms_total += ThreadCpuMs() - cpu_start;
+  return loop;
+}
+
+std::optional<LoopCandidate> LoopDetector::Verify(KeyframeId query,
+                                                  const KeyframeFeatures& features,
+                                                  KeyframeId match, double score) {
+  const auto it = impl_->index.find(match);
+  if (it == impl_->index.end()) return std::nullopt;
+  ++stats_.candidates;
+  const StoredKeyframe& m = impl_->keyframes[it->second];
+  struct CpuTimer {
+    double* total;
+    double start = ThreadCpuMs();
+    ~CpuTimer() { *total += ThreadCpuMs() - start; }
+  } timer{&stats_.verify_cpu_ms_total};
+
+  // Nearest stored point per query keypoint (ratio test), one query keypoint per point.
+  const int rows = m.descriptors.rows;
+  std::vector<int> point_query(static_cast<std::size_t>(rows), -1);
+  std::vector<int> point_dist(static_cast<std::size_t>(rows), std::numeric_limits<int>::max());
+  for (int q = 0; q < features.descriptors.rows; ++q) {
+    const unsigned char* dq = features.descriptors.ptr(q);
+    int best = std::numeric_limits<int>::max(), second = best, best_j = -1;
+    for (int j = 0; j < rows; ++j) {
+      const int d = DescriptorDistance(dq, m.descriptors.ptr(j));
+      if (d < best) {
+        second = best;
+        best = d;
+        best_j = j;
+      } else if (d < second) {
+        second = d;
+      }
+    }
+    if (best_j < 0 || best > options_.match_max_distance) continue;
+    if (second != std::numeric_limits<int>::max() && best > options_.match_ratio * second) continue;
+    const auto bj = static_cast<std::size_t>(best_j);
+    if (best < point_dist[bj]) {
+      point_dist[bj] = best;
+      point_query[bj] = q;
+    }
+  }
+  std::vector<PoseCorrespondence> corrs;
+  std::vector<std::pair<int, int>> pairs;  // (query keypoint, match keypoint)
+  for (int j = 0; j < rows; ++j) {
+    const int q = point_query[static_cast<std::size_t>(j)];
+    if (q < 0) continue;
+    const cv::KeyPoint& kp = features.keypoints[static_cast<std::size_t>(q)];
+    PoseCorrespondence c;
+    c.p_w = m.points_c[static_cast<std::size_t>(j)];  // "world" = the match keyframe's camera
+    c.u = kp.pt.x;
+    c.v = kp.pt.y;
+    if (static_cast<std::size_t>(q) < features.points_c.size()) {
+      const Eigen::Vector3d& p = features.points_c[static_cast<std::size_t>(q)];
+      if (p.allFinite() && p.z() > 0.0)
+        c.u_right = kp.pt.x - camera_.fx * camera_.baseline_m / p.z();
+    }
+    c.sigma_px = kp.size / 31.0;  // the pyramid level's scale (ORB patch 31 px at level 0)
+    corrs.push_back(c);
+    pairs.emplace_back(q, m.keypoint[static_cast<std::size_t>(j)]);
+  }
+  if (static_cast<int>(corrs.size()) < options_.min_matches) {
+    ++stats_.rejected;
+    ++stats_.rejected_matches;
+    return std::nullopt;
+  }
+  // T_w_c of the solvers is T_match_query here.
+  const RansacResult rr = EstimatePoseRansac(corrs, camera_, options_.ransac);
+  if (!rr.ok) {
+    ++stats_.rejected;
+    ++stats_.rejected_ransac;
+    return std::nullopt;
+  }
+  std::vector<char> use(corrs.size(), 0);
+  for (int i : rr.inliers) use[static_cast<std::size_t>(i)] = 1;
+  const PoseRefineResult refined = RefinePose(corrs, camera_, rr.T_w_c, options_.refine, &use);
+  if (!refined.ok || refined.num_inliers < options_.min_inliers) {
+    ++stats_.rejected;
+    ++stats_.rejected_inliers;
+    return std::nullopt;
+  }
+  LoopCandidate loop;
+  loop.query = query;
+  loop.match = match;
+  loop.T_match_query = refined.T_w_c;
+  loop.inliers = refined.num_inliers;
+  loop.score = score;
+  loop.covariance = refined.covariance;
+  loop.covariance_ok = refined.covariance_ok;
+  for (std::size_t i = 0; i < corrs.size(); ++i)
+    if (refined.inlier[i]) loop.matches.push_back(pairs[i]);
+  return loop;
+}
+
+}  // namespace dg::tracking
