@@ -1,9 +1,9 @@
 # dg::pipeline: the config loader now; queues, keyframe store and Pipeline arrive with the system
 # issue. Threads live only here (DESIGN.md).
 dg_add_library(pipeline
-  SOURCES config.cc
-  PUBLIC_DEPS dg::core
-  PRIVATE_DEPS yaml-cpp)
+  SOURCES config.cc keyframe_store.cc
+  PUBLIC_DEPS dg::core dg::tracking dg::optimization
+  PRIVATE_DEPS yaml-cpp dg::io opencv_imgcodecs)
 
 add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc bench_tracking_command.cc eval_command.cc experiment_command.cc
                         experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc

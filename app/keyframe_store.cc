@@ -1,0 +1,851 @@
+#include "app/keyframe_store.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+#include <stdexcept>
+#include <type_traits>
+
+#include "core/error.h"
+#include "io/atomic_file.h"
+
+namespace dg::pipeline {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// File formats (native byte order: little-endian on the supported x86-64). Both end with the
+// 64-bit FNV-1a hash of every byte before it.
+//   image record (spill file and checkpoint kf_<id>.bin):
+//     "DGKI" u32 version | i64 id | f64 depth quantum m | i32 depth rows, cols | i32 colour rows,
+//     cols | u64 n + n bytes depth PNG | u64 n + n bytes colour PNG | u64 hash
+//   checkpoint manifest store.bin:
+//     "DGKS" u32 version | u64 pose version | u64 count | count keyframe entries (WriteInfo) |
+//     u64 hash
+constexpr char kRecordMagic[4] = {'D', 'G', 'K', 'I'};
+constexpr char kManifestMagic[4] = {'D', 'G', 'K', 'S'};
+constexpr std::uint32_t kFormatVersion = 1;
+constexpr double kBytesPerMb = 1024.0 * 1024.0;
+constexpr double kMaxDepthValue = 65535.0;  // uint16; 0 means invalid
+constexpr const char* kCurrentFile = "CURRENT";
+constexpr const char* kManifestFile = "store.bin";
+constexpr const char* kCheckpointPrefix = "ckpt_";
+
+std::uint64_t Fnv1a(const char* data, std::size_t size) {
+  std::uint64_t hash = 14695981039346656037ull;
+  for (std::size_t i = 0; i < size; ++i) {
+    hash ^= static_cast<unsigned char>(data[i]);
+    hash *= 1099511628211ull;
+  }
+  return hash;
+}
+
+class Writer {
+ public:
+  template <typename T>
+  void Pod(const T& value) {
+    static_assert(std::is_trivially_copyable_v<T>);
+    bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
+  }
+  void Bytes(const void* data, std::size_t size) {
+    Pod<std::uint64_t>(size);
+    bytes_.append(static_cast<const char*>(data), size);
+  }
+  void Magic(const char (&magic)[4]) {
+    bytes_.append(magic, 4);
+    Pod(kFormatVersion);
+  }
+  void Pose12(const Pose& T) {
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) Pod(T.matrix()(r, c));
+    }
+  }
+  /// Appends the hash; the content is complete.
+  std::string Finish() {
+    Pod(Fnv1a(bytes_.data(), bytes_.size()));
+    return std::move(bytes_);
+  }
+
+ private:
+  std::string bytes_;
+};
+
+/// Reads what Writer wrote; every failure is an InputError naming `file`.
+class Reader {
+ public:
+  /// Verifies the trailing hash first.
+  Reader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {
+    if (bytes_.size() < sizeof(std::uint64_t)) Fail("truncated file (" + Size() + ")");
+    end_ = bytes_.size() - sizeof(std::uint64_t);
+    std::uint64_t stored;
+    std::memcpy(&stored, bytes_.data() + end_, sizeof(stored));
+    if (stored != Fnv1a(bytes_.data(), end_)) {
+      Fail("checksum mismatch: corrupt or truncated file (" + Size() + ")");
+    }
+  }
+
+  template <typename T>
+  T Pod() {
+    static_assert(std::is_trivially_copyable_v<T>);
+    Need(sizeof(T));
+    T value;
+    std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return value;
+  }
+  /// A length-prefixed byte run, as a view into the file content.
+  std::pair<const char*, std::size_t> Bytes() {
+    const std::uint64_t size = Pod<std::uint64_t>();
+    Need(size);
+    const char* data = bytes_.data() + pos_;
+    pos_ += size;
+    return {data, static_cast<std::size_t>(size)};
+  }
+  /// An element count, checked against the bytes left (each element takes >= min_bytes_each).
+  std::size_t Count(std::size_t min_bytes_each) {
+    const std::uint64_t n = Pod<std::uint64_t>();
+    if (min_bytes_each > 0 && n > (end_ - pos_) / min_bytes_each) {
+      Fail("count " + std::to_string(n) + " at byte " + std::to_string(pos_ - 8) +
+           " exceeds the file");
+    }
+    return static_cast<std::size_t>(n);
+  }
+  void Magic(const char (&magic)[4], const char* what) {
+    Need(4);
+    if (std::memcmp(bytes_.data() + pos_, magic, 4) != 0) Fail(std::string("not a ") + what);
+    pos_ += 4;
+    const auto version = Pod<std::uint32_t>();
+    if (version != kFormatVersion) {
+      Fail(std::string(what) + " format version " + std::to_string(version) + ", expected " +
+           std::to_string(kFormatVersion));
+    }
+  }
+  Pose Pose12() {
+    Pose T = Pose::Identity();
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) T.matrix()(r, c) = Pod<double>();
+    }
+    if (!T.matrix().allFinite()) Fail("pose is not finite");
+    return T;
+  }
+  void ExpectEnd() const {
+    if (pos_ != end_) Fail(std::to_string(end_ - pos_) + " unexpected bytes at the end");
+  }
+  [[noreturn]] void Fail(const std::string& reason) const { throw InputError(file_, reason); }
+  const std::string& file() const { return file_; }
+
+ private:
+  void Need(std::uint64_t size) const {
+    if (size > end_ - pos_) {
+      Fail("truncated: " + std::to_string(size) + " bytes needed at byte " + std::to_string(pos_) +
+           " of " + std::to_string(end_));
+    }
+  }
+  std::string Size() const { return std::to_string(bytes_.size()) + " bytes"; }
+
+  const std::string& bytes_;
+  std::string file_;
+  std::size_t pos_ = 0;
+  std::size_t end_ = 0;
+};
+
+std::string ReadFileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw InputError(path, "read error");
+  return bytes;
+}
+
+void WriteBytes(const std::string& path, const std::string& bytes) {
+  WriteFileAtomically(
+      path,
+      [&bytes](std::ostream& out) {
+        out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+      },
+      /*binary=*/true);
+}
+
+std::string RecordFileName(KeyframeId id) { return "kf_" + std::to_string(id.value()) + ".bin"; }
+
+std::vector<uchar> EncodePng(const cv::Mat& image, int level) {
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", image, png, {cv::IMWRITE_PNG_COMPRESSION, level})) {
+    throw std::runtime_error("KeyframeStore: cv::imencode(.png) failed");
+  }
+  return png;
+}
+
+// Depth to uint16 multiples of the quantum (docs/architecture.md "Keyframe store"): invalid (NaN,
+// non-finite, <= 0) -> 0; a valid depth below quantum / 2 -> 1 so that it stays valid.
+cv::Mat QuantizeDepth(const cv::Mat& depth, double min_quantum_m, double* quantum_m) {
+  double max_z = 0.0;
+  for (int r = 0; r < depth.rows; ++r) {
+    const float* z = depth.ptr<float>(r);
+    for (int c = 0; c < depth.cols; ++c) {
+      if (std::isfinite(z[c]) && z[c] > max_z) max_z = z[c];
+    }
+  }
+  const double q = std::max(min_quantum_m, max_z / kMaxDepthValue);
+  cv::Mat raw(depth.size(), CV_16UC1);
+  for (int r = 0; r < depth.rows; ++r) {
+    const float* z = depth.ptr<float>(r);
+    std::uint16_t* v = raw.ptr<std::uint16_t>(r);
+    for (int c = 0; c < depth.cols; ++c) {
+      if (std::isfinite(z[c]) && z[c] > 0.0f) {
+        const double value = std::round(static_cast<double>(z[c]) / q);
+        v[c] = static_cast<std::uint16_t>(std::clamp(value, 1.0, kMaxDepthValue));
+      } else {
+        v[c] = 0;
+      }
+    }
+  }
+  *quantum_m = q;
+  return raw;
+}
+
+std::string EncodeRecord(KeyframeId id, const KeyframeImages& images,
+                         const KeyframeStoreOptions& options, double* quantum_m) {
+  *quantum_m = 0.0;
+  std::vector<uchar> depth_png, color_png;
+  if (!images.depth.empty()) {
+    depth_png = EncodePng(QuantizeDepth(images.depth, options.depth_quantum_m, quantum_m),
+                          options.png_compression_level);
+  }
+  if (!images.color.empty()) color_png = EncodePng(images.color, options.png_compression_level);
+  Writer w;
+  w.Magic(kRecordMagic);
+  w.Pod<std::int64_t>(id.value());
+  w.Pod(*quantum_m);
+  w.Pod<std::int32_t>(images.depth.rows);
+  w.Pod<std::int32_t>(images.depth.cols);
+  w.Pod<std::int32_t>(images.color.rows);
+  w.Pod<std::int32_t>(images.color.cols);
+  w.Bytes(depth_png.data(), depth_png.size());
+  w.Bytes(color_png.data(), color_png.size());
+  return w.Finish();
+}
+
+cv::Mat DecodePng(std::pair<const char*, std::size_t> png, int type, int rows, int cols,
+                  const Reader& reader, const char* what) {
+  if (png.second == 0) {
+    if (rows != 0 || cols != 0) reader.Fail(std::string(what) + " image missing");
+    return cv::Mat();
+  }
+  // imdecode only reads the buffer; the header wraps the record's bytes without a copy.
+  const cv::Mat buffer(1, static_cast<int>(png.second), CV_8UC1,
+                       const_cast<char*>(png.first));  // NOLINT
+  cv::Mat image;
+  try {
+    image = cv::imdecode(buffer, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    reader.Fail(std::string("cannot decode the ") + what + " PNG: " + e.what());
+  }
+  if (image.empty() || image.type() != type || image.rows != rows || image.cols != cols) {
+    reader.Fail(std::string("corrupt ") + what + " PNG");
+  }
+  return image;
+}
+
+/// Parses and decodes an image record; `file` names it in errors.
+KeyframeImages DecodeRecord(const std::string& record, KeyframeId id, const std::string& file) {
+  Reader r(record, file);
+  r.Magic(kRecordMagic, "keyframe image record");
+  const auto stored_id = r.Pod<std::int64_t>();
+  if (stored_id != id.value()) {
+    r.Fail("holds keyframe " + std::to_string(stored_id) + ", expected " +
+           std::to_string(id.value()));
+  }
+  const auto quantum_m = r.Pod<double>();
+  const auto depth_rows = r.Pod<std::int32_t>(), depth_cols = r.Pod<std::int32_t>();
+  const auto color_rows = r.Pod<std::int32_t>(), color_cols = r.Pod<std::int32_t>();
+  const auto depth_png = r.Bytes();
+  const auto color_png = r.Bytes();
+  r.ExpectEnd();
+  KeyframeImages images;
+  const cv::Mat raw = DecodePng(depth_png, CV_16UC1, depth_rows, depth_cols, r, "depth");
+  if (!raw.empty()) {
+    if (!(quantum_m > 0.0)) r.Fail("depth quantum is not positive");
+    images.depth.create(raw.size(), CV_32FC1);
+    for (int row = 0; row < raw.rows; ++row) {
+      const std::uint16_t* v = raw.ptr<std::uint16_t>(row);
+      float* z = images.depth.ptr<float>(row);
+      for (int c = 0; c < raw.cols; ++c) {
+        z[c] = v[c] == 0 ? std::numeric_limits<float>::quiet_NaN()
+                         : static_cast<float>(v[c] * quantum_m);
+      }
+    }
+  }
+  images.color = DecodePng(color_png, CV_8UC3, color_rows, color_cols, r, "colour");
+  return images;
+}
+
+/// Checks the record's header and hash without decoding the PNGs.
+void VerifyRecord(const std::string& record, KeyframeId id, const std::string& file) {
+  Reader r(record, file);
+  r.Magic(kRecordMagic, "keyframe image record");
+  const auto stored_id = r.Pod<std::int64_t>();
+  if (stored_id != id.value()) {
+    r.Fail("holds keyframe " + std::to_string(stored_id) + ", expected " +
+           std::to_string(id.value()));
+  }
+}
+
+KeyframeInfo DeepCopy(const KeyframeInfo& info) {
+  KeyframeInfo copy = info;
+  copy.features.descriptors = info.features.descriptors.clone();
+  return copy;
+}
+
+void WriteInfo(const KeyframeInfo& info, Writer* w) {
+  w->Pod<std::int64_t>(info.id.value());
+  w->Pod<std::int64_t>(info.frame.value());
+  w->Pod<std::int64_t>(info.t_ns);
+  w->Pose12(info.T_w_c);
+  w->Pose12(info.T_w_c_initial);
+  w->Pod<std::uint64_t>(info.pose_version);
+  for (int i = 0; i < 36; ++i) w->Pod(info.covariance.data()[i]);
+  w->Pod<std::uint8_t>(info.covariance_ok ? 1 : 0);
+  w->Pod(info.depth_quantum_m);
+  w->Pod<std::uint64_t>(info.image_bytes);
+  w->Pod<std::uint64_t>(info.observations.size());
+  for (const auto& o : info.observations) {
+    w->Pod<std::int64_t>(o.keyframe.value());
+    w->Pod<std::int64_t>(o.landmark.value());
+    w->Pod(o.u);
+    w->Pod(o.v);
+    w->Pod(o.u_right);
+    w->Pod(o.sigma_px);
+  }
+  const auto& f = info.features;
+  w->Pod<std::uint64_t>(f.keypoints.size());
+  for (const auto& k : f.keypoints) {
+    w->Pod(k.pt.x);
+    w->Pod(k.pt.y);
+    w->Pod(k.size);
+    w->Pod(k.angle);
+    w->Pod(k.response);
+    w->Pod<std::int32_t>(k.octave);
+    w->Pod<std::int32_t>(k.class_id);
+  }
+  const cv::Mat d = f.descriptors.isContinuous() ? f.descriptors : f.descriptors.clone();
+  w->Pod<std::int32_t>(d.rows);
+  w->Pod<std::int32_t>(d.cols);
+  w->Pod<std::int32_t>(d.type());
+  w->Bytes(d.data, d.total() * d.elemSize());
+  w->Pod<std::uint64_t>(f.points_c.size());
+  for (const auto& p : f.points_c) {
+    for (int i = 0; i < 3; ++i) w->Pod(p[i]);
+  }
+  w->Pod<std::uint64_t>(f.landmarks.size());
+  for (const auto& l : f.landmarks) w->Pod<std::int64_t>(l.value());
+}
+
+KeyframeInfo ReadInfo(Reader* r) {
+  KeyframeInfo info;
+  info.id = KeyframeId(r->Pod<std::int64_t>());
+  info.frame = FrameId(r->Pod<std::int64_t>());
+  info.t_ns = r->Pod<std::int64_t>();
+  info.T_w_c = r->Pose12();
+  info.T_w_c_initial = r->Pose12();
+  info.pose_version = r->Pod<std::uint64_t>();
+  for (int i = 0; i < 36; ++i) info.covariance.data()[i] = r->Pod<double>();
+  info.covariance_ok = r->Pod<std::uint8_t>() != 0;
+  info.depth_quantum_m = r->Pod<double>();
+  info.image_bytes = r->Pod<std::uint64_t>();
+  info.observations.resize(r->Count(48));
+  for (auto& o : info.observations) {
+    o.keyframe = KeyframeId(r->Pod<std::int64_t>());
+    o.landmark = LandmarkId(r->Pod<std::int64_t>());
+    o.u = r->Pod<double>();
+    o.v = r->Pod<double>();
+    o.u_right = r->Pod<double>();
+    o.sigma_px = r->Pod<double>();
+  }
+  auto& f = info.features;
+  f.keypoints.resize(r->Count(28));
+  for (auto& k : f.keypoints) {
+    k.pt.x = r->Pod<float>();
+    k.pt.y = r->Pod<float>();
+    k.size = r->Pod<float>();
+    k.angle = r->Pod<float>();
+    k.response = r->Pod<float>();
+    k.octave = r->Pod<std::int32_t>();
+    k.class_id = r->Pod<std::int32_t>();
+  }
+  const auto rows = r->Pod<std::int32_t>(), cols = r->Pod<std::int32_t>();
+  const auto type = r->Pod<std::int32_t>();
+  const auto data = r->Bytes();
+  if (rows < 0 || cols < 0 || type < 0 || type >= CV_MAKETYPE(CV_DEPTH_MAX, CV_CN_MAX)) {
+    r->Fail("bad descriptor matrix header");
+  }
+  if (rows > 0 && cols > 0) {
+    f.descriptors.create(rows, cols, type);
+    if (data.second != f.descriptors.total() * f.descriptors.elemSize()) {
+      r->Fail("descriptor bytes do not match their matrix size");
+    }
+    std::memcpy(f.descriptors.data, data.first, data.second);
+  } else if (data.second != 0) {
+    r->Fail("descriptor bytes without a matrix");
+  }
+  f.points_c.resize(r->Count(24));
+  for (auto& p : f.points_c) {
+    for (int i = 0; i < 3; ++i) p[i] = r->Pod<double>();
+  }
+  f.landmarks.resize(r->Count(8));
+  for (auto& l : f.landmarks) l = LandmarkId(r->Pod<std::int64_t>());
+  return info;
+}
+
+/// The folder of this store's spill files: unique per process and store.
+std::string MakeSpillFolder(const std::string& spill_dir) {
+  static std::atomic<unsigned long> counter{0};
+  return spill_dir + "/store_" + std::to_string(::getpid()) + "_" + std::to_string(counter++);
+}
+
+bool ParseCheckpointName(const std::string& name, unsigned long* seq) {
+  const std::string prefix = kCheckpointPrefix;
+  if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return false;
+  const std::string digits = name.substr(prefix.size());
+  if (digits.size() > 18 ||
+      !std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+    return false;
+  }
+  *seq = std::stoul(digits);
+  return true;
+}
+
+}  // namespace
+
+void KeyframeStoreOptions::Check() const {
+  auto fail = [](const char* key, const char* what) {
+    throw InputError(ErrorContext{"", 0, key}, what);
+  };
+  if (!(memory_budget_mb >= 0.0) || !std::isfinite(memory_budget_mb)) {
+    fail("keyframes.memory_budget_mb", "must be finite and >= 0 (0 = never spill)");
+  }
+  if (memory_budget_mb > 0.0 && spill_dir.empty()) {
+    fail("keyframes.spill_dir", "required when keyframes.memory_budget_mb > 0");
+  }
+  if (!(depth_quantum_m > 0.0) || !std::isfinite(depth_quantum_m)) {
+    fail("keyframes.depth_quantum_m", "must be finite and > 0");
+  }
+  if (png_compression_level < 0 || png_compression_level > 9) {
+    fail("keyframes.png_compression_level", "must be in 0..9");
+  }
+}
+
+namespace {
+
+struct Entry {
+  KeyframeInfo info;                          // info.spilled: images only in the spill file
+  std::shared_ptr<const std::string> record;  // the image record; null when spilled
+  bool spill_pending = false;                 // chosen for spilling, file being written
+};
+
+struct SpillJob {
+  KeyframeId id;
+  std::shared_ptr<const std::string> record;
+};
+
+}  // namespace
+
+struct KeyframeStore::State {
+  KeyframeStoreOptions options;
+  std::string spill_folder;  // "" when never spilling
+
+  mutable std::mutex mutex;    // guards everything below
+  std::vector<Entry> entries;  // increasing id
+  std::uint64_t pose_version = 0;
+  std::size_t memory_bytes = 0;   // records in memory, spill-pending ones included
+  std::size_t pending_bytes = 0;  // part of memory_bytes being spilled
+  std::size_t spilled_bytes = 0;
+  std::size_t spill_writes = 0;
+  mutable std::size_t spill_reads = 0;
+
+  mutable std::mutex save_mutex;  // one Save at a time
+
+  // Under `mutex`. Throws std::out_of_range.
+  const Entry& Find(KeyframeId id) const {
+    const auto it =
+        std::lower_bound(entries.begin(), entries.end(), id,
+                         [](const Entry& e, KeyframeId key) { return e.info.id < key; });
+    if (it == entries.end() || it->info.id != id) {
+      throw std::out_of_range("KeyframeStore: unknown keyframe " + std::to_string(id.value()));
+    }
+    return *it;
+  }
+  Entry& Find(KeyframeId id) { return const_cast<Entry&>(std::as_const(*this).Find(id)); }
+
+  std::string SpillPath(KeyframeId id) const { return spill_folder + "/" + RecordFileName(id); }
+
+  // Under `mutex`: marks the oldest in-memory records for spilling until the memory left after the
+  // pending spills is within the budget.
+  std::vector<SpillJob> PickSpills() {
+    std::vector<SpillJob> jobs;
+    if (spill_folder.empty()) return jobs;
+    const double budget_bytes = options.memory_budget_mb * kBytesPerMb;
+    std::size_t remaining = memory_bytes - pending_bytes;
+    for (auto& e : entries) {
+      if (static_cast<double>(remaining) <= budget_bytes) break;
+      if (!e.record || e.spill_pending) continue;
+      e.spill_pending = true;
+      pending_bytes += e.record->size();
+      remaining -= e.record->size();
+      jobs.push_back({e.info.id, e.record});
+    }
+    return jobs;
+  }
+
+  // Without `mutex`: writes the files, then frees the records. Rethrows the first write error
+  // after un-marking the jobs that were not written (their records stay in memory).
+  void WriteSpills(const std::vector<SpillJob>& jobs) {
+    std::exception_ptr error;
+    for (const auto& job : jobs) {
+      bool written = false;
+      if (!error) {
+        try {
+          WriteBytes(SpillPath(job.id), *job.record);
+          written = true;
+        } catch (...) {
+          error = std::current_exception();
+        }
+      }
+      std::lock_guard<std::mutex> lock(mutex);
+      Entry& e = Find(job.id);
+      e.spill_pending = false;
+      pending_bytes -= job.record->size();
+      if (written) {
+        e.record.reset();
+        e.info.spilled = true;
+        memory_bytes -= job.record->size();
+        spilled_bytes += job.record->size();
+        ++spill_writes;
+      }
+    }
+    if (error) std::rethrow_exception(error);
+  }
+
+  // Inserts a complete entry (ids checked), then spills as needed.
+  void Insert(Entry entry) {
+    std::vector<SpillJob> jobs;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!entries.empty() && !(entries.back().info.id < entry.info.id)) {
+        throw std::invalid_argument("KeyframeStore::Add: keyframe id " +
+                                    std::to_string(entry.info.id.value()) +
+                                    " is not greater than the last stored id " +
+                                    std::to_string(entries.back().info.id.value()));
+      }
+      memory_bytes += entry.record->size();
+      entries.push_back(std::move(entry));
+      jobs = PickSpills();
+    }
+    WriteSpills(jobs);
+  }
+};
+
+KeyframeStore::KeyframeStore(const KeyframeStoreOptions& options)
+    : state_(std::make_unique<State>()) {
+  options.Check();
+  state_->options = options;
+  if (options.memory_budget_mb > 0.0) {
+    state_->spill_folder = MakeSpillFolder(options.spill_dir);
+    std::error_code ec;
+    fs::remove_all(state_->spill_folder, ec);  // a stale folder of a dead process with our pid
+    EnsureDirectory(state_->spill_folder);
+  }
+}
+
+KeyframeStore::~KeyframeStore() {
+  if (state_ && !state_->spill_folder.empty()) {
+    std::error_code ec;
+    fs::remove_all(state_->spill_folder, ec);  // best effort: spill files are a cache
+  }
+}
+
+KeyframeStore::KeyframeStore(KeyframeStore&&) noexcept = default;
+
+KeyframeStore& KeyframeStore::operator=(KeyframeStore&& other) noexcept {
+  if (this != &other) {
+    KeyframeStore old(std::move(*this));  // removes our spill folder
+    state_ = std::move(other.state_);
+  }
+  return *this;
+}
+
+const KeyframeStoreOptions& KeyframeStore::options() const { return state_->options; }
+
+void KeyframeStore::Add(Keyframe kf) {
+  if (!kf.id.valid()) throw std::invalid_argument("KeyframeStore::Add: invalid keyframe id");
+  if (!kf.images.depth.empty() && kf.images.depth.type() != CV_32FC1) {
+    throw std::invalid_argument("KeyframeStore::Add: depth must be CV_32FC1 metres");
+  }
+  if (!kf.images.color.empty() && kf.images.color.type() != CV_8UC3) {
+    throw std::invalid_argument("KeyframeStore::Add: colour must be CV_8UC3 or empty");
+  }
+  if (kf.features.descriptors.rows != 0 &&
+      static_cast<std::size_t>(kf.features.descriptors.rows) != kf.features.keypoints.size()) {
+    throw std::invalid_argument("KeyframeStore::Add: one descriptor row per keypoint expected");
+  }
+  for (auto& o : kf.observations) {
+    if (!o.keyframe.valid()) {
+      o.keyframe = kf.id;
+    } else if (o.keyframe != kf.id) {
+      throw std::invalid_argument("KeyframeStore::Add: observation of keyframe " +
+                                  std::to_string(o.keyframe.value()) + " in keyframe " +
+                                  std::to_string(kf.id.value()));
+    }
+  }
+  {
+    // Fail early, before the costly compression; Insert checks again under the same lock.
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    if (!state_->entries.empty() && !(state_->entries.back().info.id < kf.id)) {
+      throw std::invalid_argument("KeyframeStore::Add: keyframe id " +
+                                  std::to_string(kf.id.value()) +
+                                  " is not greater than the last stored id " +
+                                  std::to_string(state_->entries.back().info.id.value()));
+    }
+  }
+  Entry entry;
+  KeyframeInfo& info = entry.info;
+  info.id = kf.id;
+  info.frame = kf.frame;
+  info.t_ns = kf.t_ns;
+  info.T_w_c = kf.T_w_c;
+  info.T_w_c_initial = kf.T_w_c;
+  info.covariance = kf.covariance;
+  info.covariance_ok = kf.covariance_ok;
+  info.observations = std::move(kf.observations);
+  info.features = std::move(kf.features);
+  info.features.descriptors = info.features.descriptors.clone();  // the caller may reuse its Mat
+  entry.record = std::make_shared<const std::string>(
+      EncodeRecord(kf.id, kf.images, state_->options, &info.depth_quantum_m));
+  info.image_bytes = entry.record->size();
+  state_->Insert(std::move(entry));
+}
+
+std::size_t KeyframeStore::size() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->entries.size();
+}
+
+std::vector<KeyframeId> KeyframeStore::Ids() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<KeyframeId> ids;
+  ids.reserve(state_->entries.size());
+  for (const auto& e : state_->entries) ids.push_back(e.info.id);
+  return ids;
+}
+
+KeyframeInfo KeyframeStore::Info(KeyframeId id) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return DeepCopy(state_->Find(id).info);
+}
+
+std::vector<KeyframeInfo> KeyframeStore::AllInfo() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<KeyframeInfo> infos;
+  infos.reserve(state_->entries.size());
+  for (const auto& e : state_->entries) infos.push_back(DeepCopy(e.info));
+  return infos;
+}
+
+std::shared_ptr<const KeyframeImages> KeyframeStore::Images(KeyframeId id) const {
+  std::shared_ptr<const std::string> record;
+  std::string file;
+  {
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    record = state_->Find(id).record;
+    // A spilled record's file is complete before the record is freed and stays until the store
+    // is destroyed, so it can be read without the lock.
+    if (!record) file = state_->SpillPath(id);
+  }
+  if (!record) {
+    record = std::make_shared<const std::string>(ReadFileBytes(file));
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    ++state_->spill_reads;
+  } else {
+    file = "keyframe " + std::to_string(id.value()) + " (in memory)";
+  }
+  return std::make_shared<const KeyframeImages>(DecodeRecord(*record, id, file));
+}
+
+Pose KeyframeStore::T_w_c(KeyframeId id) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->Find(id).info.T_w_c;
+}
+
+std::uint64_t KeyframeStore::pose_version() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->pose_version;
+}
+
+std::uint64_t KeyframeStore::SetPoses(const std::vector<std::pair<KeyframeId, Pose>>& poses) {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<Entry*> targets;
+  targets.reserve(poses.size());
+  for (const auto& [id, T_w_c] : poses) targets.push_back(&state_->Find(id));  // throws first
+  if (targets.empty()) return state_->pose_version;
+  const std::uint64_t version = ++state_->pose_version;
+  for (std::size_t i = 0; i < targets.size(); ++i) {
+    targets[i]->info.T_w_c = poses[i].second;
+    targets[i]->info.pose_version = version;
+  }
+  return version;
+}
+
+std::vector<std::pair<KeyframeId, Pose>> KeyframeStore::Poses(std::uint64_t* version) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<std::pair<KeyframeId, Pose>> poses;
+  poses.reserve(state_->entries.size());
+  for (const auto& e : state_->entries) poses.emplace_back(e.info.id, e.info.T_w_c);
+  if (version != nullptr) *version = state_->pose_version;
+  return poses;
+}
+
+void KeyframeStore::SetCovariance(KeyframeId id, const Matrix6d& covariance) {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  Entry& e = state_->Find(id);
+  e.info.covariance = covariance;
+  e.info.covariance_ok = true;
+}
+
+KeyframeStore::Stats KeyframeStore::stats() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  Stats s;
+  s.keyframes = state_->entries.size();
+  for (const auto& e : state_->entries) {
+    if (e.record) {
+      ++s.in_memory;
+    } else {
+      ++s.spilled;
+    }
+  }
+  s.memory_mb = static_cast<double>(state_->memory_bytes) / kBytesPerMb;
+  s.spilled_mb = static_cast<double>(state_->spilled_bytes) / kBytesPerMb;
+  s.spill_reads = state_->spill_reads;
+  s.spill_writes = state_->spill_writes;
+  return s;
+}
+
+void KeyframeStore::Save(const std::string& dir) const {
+  std::lock_guard<std::mutex> save_lock(state_->save_mutex);
+  struct Item {
+    KeyframeInfo info;
+    std::shared_ptr<const std::string> record;
+    std::string spill_file;
+  };
+  std::vector<Item> items;
+  std::uint64_t pose_version = 0;
+  {
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    items.reserve(state_->entries.size());
+    for (const auto& e : state_->entries) {
+      items.push_back(
+          {DeepCopy(e.info), e.record, e.record ? std::string() : state_->SpillPath(e.info.id)});
+    }
+    pose_version = state_->pose_version;
+  }
+
+  EnsureDirectory(dir);
+  const std::string tmp = dir + "/tmp";
+  std::error_code ec;
+  fs::remove_all(tmp, ec);  // left by a crashed Save
+  if (ec) throw InputError(tmp, "cannot remove the stale temporary checkpoint: " + ec.message());
+  EnsureDirectory(tmp);
+
+  Writer manifest;
+  manifest.Magic(kManifestMagic);
+  manifest.Pod<std::uint64_t>(pose_version);
+  manifest.Pod<std::uint64_t>(items.size());
+  for (const auto& item : items) {
+    if (item.record) {
+      WriteBytes(tmp + "/" + RecordFileName(item.info.id), *item.record);
+    } else {
+      const std::string bytes = ReadFileBytes(item.spill_file);
+      VerifyRecord(bytes, item.info.id, item.spill_file);
+      WriteBytes(tmp + "/" + RecordFileName(item.info.id), bytes);
+    }
+    WriteInfo(item.info, &manifest);
+  }
+  WriteBytes(tmp + "/" + kManifestFile, manifest.Finish());
+
+  // The next checkpoint number: one past every existing checkpoint folder.
+  unsigned long seq = 0;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    unsigned long n = 0;
+    if (ParseCheckpointName(entry.path().filename().string(), &n)) seq = std::max(seq, n + 1);
+  }
+  const std::string name = kCheckpointPrefix + std::to_string(seq);
+  fs::rename(tmp, dir + "/" + name, ec);
+  if (ec)
+    throw InputError(dir + "/" + name, "cannot rename the checkpoint into place: " + ec.message());
+  WriteFileAtomically(dir + "/" + kCurrentFile,
+                      [&name](std::ostream& out) { out << name << "\n"; });
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    unsigned long n = 0;
+    const std::string other = entry.path().filename().string();
+    if (other != name && ParseCheckpointName(other, &n)) {
+      std::error_code ignored;
+      fs::remove_all(entry.path(), ignored);  // best effort: CURRENT no longer names it
+    }
+  }
+}
+
+KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOptions& options) {
+  KeyframeStore store(options);
+  const std::string current = dir + "/" + kCurrentFile;
+  std::string name = ReadFileBytes(current);
+  while (!name.empty() && (name.back() == '\n' || name.back() == '\r')) name.pop_back();
+  unsigned long seq = 0;
+  if (!ParseCheckpointName(name, &seq)) {
+    throw InputError(current, "expected the name of a checkpoint folder (ckpt_<n>)");
+  }
+  const std::string folder = dir + "/" + name;
+  const std::string manifest_file = folder + "/" + kManifestFile;
+  const std::string manifest = ReadFileBytes(manifest_file);
+  Reader r(manifest, manifest_file);
+  r.Magic(kManifestMagic, "keyframe store checkpoint");
+  const auto pose_version = r.Pod<std::uint64_t>();
+  const std::size_t count = r.Count(8 * 3 + 8 * 24);
+  State& state = *store.state_;
+  for (std::size_t i = 0; i < count; ++i) {
+    Entry entry;
+    entry.info = ReadInfo(&r);
+    if (!entry.info.id.valid() ||
+        (!state.entries.empty() && !(state.entries.back().info.id < entry.info.id))) {
+      r.Fail("keyframe ids are not strictly increasing at keyframe " +
+             std::to_string(entry.info.id.value()));
+    }
+    if (entry.info.pose_version > pose_version) r.Fail("keyframe pose version above the store's");
+    const std::string record_file = folder + "/" + RecordFileName(entry.info.id);
+    auto record = std::make_shared<const std::string>(ReadFileBytes(record_file));
+    if (record->size() != entry.info.image_bytes) {
+      throw InputError(record_file, std::to_string(record->size()) +
+                                        " bytes, the checkpoint says " +
+                                        std::to_string(entry.info.image_bytes));
+    }
+    VerifyRecord(*record, entry.info.id, record_file);
+    entry.record = std::move(record);
+    state.Insert(std::move(entry));  // spills as it goes: the budget holds while loading
+  }
+  r.ExpectEnd();
+  state.pose_version = pose_version;
+  return store;
+}
+
+}  // namespace dg::pipeline
