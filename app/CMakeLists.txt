@@ -1,9 +1,9 @@
-# dg::pipeline: the config loader now; queues, keyframe store and Pipeline arrive with the system
-# issue. Threads live only here (DESIGN.md).
+# dg::pipeline: the config loader, the shared mapping setup, queues, the keyframe store and the
+# Pipeline that owns the threads of `dualgrid run`. Threads live only here (DESIGN.md).
 dg_add_library(pipeline
-  SOURCES config.cc keyframe_store.cc
-  PUBLIC_DEPS dg::core dg::tracking dg::optimization
-  PRIVATE_DEPS yaml-cpp dg::io opencv_imgcodecs)
+  SOURCES config.cc mapping_setup.cc keyframe_store.cc pipeline.cc
+  PUBLIC_DEPS dg::core dg::io dg::mapping dg::tracking dg::optimization
+  PRIVATE_DEPS yaml-cpp opencv_imgcodecs opencv_imgproc)
 
 add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc bench_tracking_command.cc eval_command.cc experiment_command.cc
                         experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc

@@ -9,4 +9,8 @@ namespace dg::cli {
 /// matplotlib) logs a warning naming what is missing and returns false; CSV and JSON stay valid.
 bool RunPlotScript(const std::string& kind, const std::string& dir);
 
+/// `dualgrid run` previews: DIR/preview.png (scripts/render_mesh.py on DIR/mesh.ply) and
+/// DIR/trajectory.png (plot_eval.py run DIR). Warns and returns false when one failed.
+bool RunPreviewScripts(const std::string& dir);
+
 }  // namespace dg::cli

@@ -13,6 +13,7 @@
 #include "app/bench_tracking_command.h"
 #include "app/commands.h"
 #include "app/config.h"
+#include "app/tracker_config.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/timing.h"
@@ -111,33 +112,40 @@ std::string FormatDouble(double v) {
   return s.str();
 }
 
-std::vector<ConfigKey> TrackConfigSchema() {
-  tracking::TrackerOptions defaults;
-  std::vector<ConfigKey> schema;
-  for (const Binding& b : Bindings(&defaults)) {
-    if (b.d) schema.push_back({b.key, ConfigType::kDouble, FormatDouble(*b.d), b.doc});
-    if (b.i) schema.push_back({b.key, ConfigType::kInt, std::to_string(*b.i), b.doc});
-    if (b.b) schema.push_back({b.key, ConfigType::kBool, *b.b ? "true" : "false", b.doc});
-  }
-  schema.push_back({"max_frames", ConfigType::kInt, "0", "stop after this many frames; 0 = all"});
-  return schema;
-}
-
-tracking::TrackerOptions TrackerOptionsFrom(const Config& c) {
-  tracking::TrackerOptions o;
-  for (const Binding& b : Bindings(&o)) {
-    if (b.d) *b.d = c.GetDouble(b.key);
-    if (b.i) *b.i = c.GetInt(b.key);
-    if (b.b) *b.b = c.GetBool(b.key);
-  }
-  return o;
-}
-
 nlohmann::json TimingJson(const TimingSummary& s) {
   return {{"count", s.count}, {"mean", s.mean_ms}, {"p50", s.p50_ms}, {"p95", s.p95_ms}};
 }
 
+std::vector<ConfigKey> TrackConfigSchema() {
+  std::vector<ConfigKey> schema = TrackerConfigSchema("");
+  schema.push_back({"max_frames", ConfigType::kInt, "0", "stop after this many frames; 0 = all"});
+  return schema;
+}
+
 }  // namespace
+
+std::vector<ConfigKey> TrackerConfigSchema(const std::string& prefix) {
+  tracking::TrackerOptions defaults;
+  std::vector<ConfigKey> schema;
+  for (const Binding& b : Bindings(&defaults)) {
+    const std::string key = prefix + b.key;
+    if (b.d) schema.push_back({key, ConfigType::kDouble, FormatDouble(*b.d), b.doc});
+    if (b.i) schema.push_back({key, ConfigType::kInt, std::to_string(*b.i), b.doc});
+    if (b.b) schema.push_back({key, ConfigType::kBool, *b.b ? "true" : "false", b.doc});
+  }
+  return schema;
+}
+
+tracking::TrackerOptions TrackerOptionsFrom(const Config& c, const std::string& prefix) {
+  tracking::TrackerOptions o;
+  for (const Binding& b : Bindings(&o)) {
+    const std::string key = prefix + b.key;
+    if (b.d) *b.d = c.GetDouble(key);
+    if (b.i) *b.i = c.GetInt(key);
+    if (b.b) *b.b = c.GetBool(key);
+  }
+  return o;
+}
 
 tracking::TrackerOptions LoadTrackerOptions(const std::string& config_file,
                                             const std::vector<std::string>& sets,
@@ -146,7 +154,7 @@ tracking::TrackerOptions LoadTrackerOptions(const std::string& config_file,
   if (!config_file.empty()) config.LoadFile(config_file);
   for (const std::string& s : sets) config.Set(s);
   if (values) *values = config.Values();
-  return TrackerOptionsFrom(config);
+  return TrackerOptionsFrom(config, "");
 }
 
 void AddTrackCommand(CLI::App* app, TrackArgs* args) {
@@ -178,7 +186,7 @@ int RunTrack(const TrackArgs& args) {
   if (!args.config.empty()) config.LoadFile(args.config);
   for (const std::string& s : args.sets) config.Set(s);
   if (args.max_frames > 0) config.Set("max_frames=" + std::to_string(args.max_frames));
-  const tracking::TrackerOptions options = TrackerOptionsFrom(config);
+  const tracking::TrackerOptions options = TrackerOptionsFrom(config, "");
   const int max_frames = config.GetInt("max_frames");
   if (max_frames < 0) throw InputError(ErrorContext{"", 0, "max_frames"}, "must be >= 0");
 

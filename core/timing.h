@@ -25,6 +25,12 @@ class StageTimes {
   /// Summary of one stage (zeros when it has no sample). Percentiles are nearest-rank.
   TimingSummary Summary(const std::string& stage) const;
   const std::map<std::string, std::vector<double>>& samples() const { return samples_; }
+  /// Appends every sample of `other` (per-thread times merged after the threads joined).
+  void Merge(const StageTimes& other) {
+    for (const auto& [stage, v] : other.samples_) {
+      samples_[stage].insert(samples_[stage].end(), v.begin(), v.end());
+    }
+  }
 
  private:
   std::map<std::string, std::vector<double>> samples_;

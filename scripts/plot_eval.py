@@ -77,11 +77,50 @@ def traj(d):
     save(fig, os.path.join(d, "traj_error.png"))
 
 
+def read_tum(path):
+    rows = [l.split() for l in open(path) if l.strip() and not l.startswith("#")]
+    return np.array([[float(v) for v in r[1:4]] for r in rows]).reshape(-1, 3)
+
+
+def run(d):
+    """dualgrid run: the corrected and the odometry trajectory (or, when --eval wrote
+    eval_traj/traj_pairs.csv, the ground truth and the aligned estimate), top view ->
+    trajectory.png."""
+    est = read_tum(os.path.join(d, "trajectory.tum.txt"))
+    vo_path = os.path.join(d, "trajectory_vo.tum.txt")
+    vo = read_tum(vo_path) if os.path.exists(vo_path) else None
+    pairs = os.path.join(d, "eval_traj", "traj_pairs.csv")
+    gt = None
+    if os.path.exists(pairs):
+        p = np.genfromtxt(pairs, delimiter=",", names=True)
+        gt = np.stack([p["gt_x"], p["gt_y"], p["gt_z"]], axis=1)
+        # In the ground truth's frame: the aligned estimate; the odometry is in another frame.
+        est = np.stack([p["est_x"], p["est_y"], p["est_z"]], axis=1)
+        vo = None
+    ref = gt if gt is not None else est
+    axes = np.argsort(-np.ptp(ref, axis=0))[:2]
+    names = "xyz"
+    fig, ax = plt.subplots(figsize=(6, 6))
+    if gt is not None:
+        ax.plot(gt[:, axes[0]], gt[:, axes[1]], label="ground truth", color="black")
+    if vo is not None:
+        ax.plot(vo[:, axes[0]], vo[:, axes[1]], label="odometry only", color="tab:gray", ls="--")
+    ax.plot(est[:, axes[0]], est[:, axes[1]], label="final (BA-corrected)", color="tab:red")
+    ax.plot(est[0, axes[0]], est[0, axes[1]], "go", label="start")
+    ax.set_xlabel(names[axes[0]] + " [m]")
+    ax.set_ylabel(names[axes[1]] + " [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Trajectory, top view")
+    save(fig, os.path.join(d, "trajectory.png"))
+
+
 def main():
-    if len(sys.argv) != 3 or sys.argv[1] not in ("surface", "traj"):
+    if len(sys.argv) != 3 or sys.argv[1] not in ("surface", "traj", "run"):
         sys.stderr.write(__doc__)
         return 2
-    {"surface": surface, "traj": traj}[sys.argv[1]](sys.argv[2])
+    {"surface": surface, "traj": traj, "run": run}[sys.argv[1]](sys.argv[2])
     return 0
 
 

@@ -31,4 +31,4 @@ dg_add_test_executable(dg_mapping_tests SOURCES ${DG_MAPPING_TESTS} DEPS dg::map
 dg_add_test_executable(dg_tracking_tests SOURCES ${DG_TRACKING_TESTS} DEPS dg::tracking dg::eval dg::io Ceres::ceres opencv_imgproc)
 dg_add_test_executable(dg_optimization_tests SOURCES ${DG_OPTIMIZATION_TESTS} DEPS dg::optimization Ceres::ceres)
 dg_add_test_executable(dg_eval_tests SOURCES ${DG_EVAL_TESTS} DEPS dg::eval dg::io)
-dg_add_test_executable(dg_app_tests SOURCES ${DG_APP_TESTS} DEPS dg::pipeline dg::io nlohmann_json::nlohmann_json)
+dg_add_test_executable(dg_app_tests SOURCES ${DG_APP_TESTS} DEPS dg::pipeline dg::io dg::eval nlohmann_json::nlohmann_json)

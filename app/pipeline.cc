@@ -1,0 +1,778 @@
+// The threads of `dualgrid run` (app/pipeline.h, docs/pipeline.md).
+
+#include "app/pipeline.h"
+
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <thread>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "app/bounded_queue.h"
+#include "core/error.h"
+#include "core/log.h"
+
+namespace dg::pipeline {
+
+PoseSource ParsePoseSource(const std::string& name) {
+  if (name == "vo") return PoseSource::kVo;
+  if (name == "supplied") return PoseSource::kSupplied;
+  throw InputError(ErrorContext{"", 0, "pose_source"},
+                   "expected vo or supplied, got '" + name + "'");
+}
+
+const char* PoseSourceName(PoseSource source) {
+  return source == PoseSource::kVo ? "vo" : "supplied";
+}
+
+void BaThreadOptions::Check() const {
+  if (global_every_keyframes < 0) {
+    throw InputError(ErrorContext{"", 0, "ba.global_every_keyframes"}, "must be >= 0");
+  }
+  local.Check();
+  global.Check();
+}
+
+void RefreshOptions::Check() const {
+  if (!(min_translation_m > 0.0)) {
+    throw InputError(ErrorContext{"", 0, "refresh.min_translation_m"}, "must be > 0");
+  }
+  if (!(min_rotation_deg > 0.0)) {
+    throw InputError(ErrorContext{"", 0, "refresh.min_rotation_deg"}, "must be > 0");
+  }
+  if (max_replay_frames < 1) {
+    throw InputError(ErrorContext{"", 0, "refresh.max_replay_frames"}, "must be >= 1");
+  }
+}
+
+void PipelineOptions::Check() const {
+  grid.Check();
+  integrator_options.Check();
+  dense_stereo.Check();
+  ba.Check();
+  refresh.Check();
+  if (queue_capacity < 1) throw InputError(ErrorContext{"", 0, "queue_capacity"}, "must be >= 1");
+  if (supplied_keyframes.every_frames < 1) {
+    throw InputError(ErrorContext{"", 0, "keyframe_every_frames"}, "must be >= 1");
+  }
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+struct LoadedFrame {
+  std::size_t index = 0;
+  std::shared_ptr<const Frame> frame;
+};
+
+struct TrackedFrame {
+  std::size_t index = 0;
+  std::shared_ptr<const Frame> frame;
+  cv::Mat depth;  ///< for fusion: the dataset's depth or dense stereo
+  cv::Mat color;  ///< CV_8UC3 for the colour grid: the dataset's colour, or grey as BGR
+  Pose T_o_c = Pose::Identity();  ///< odometry (VO) or supplied pose
+  bool lost = false;
+  bool is_keyframe = false;
+  KeyframeId keyframe;
+  tracking::TrackingResult tracking;  ///< VO only
+};
+
+struct BaRequest {
+  std::vector<std::pair<LandmarkId, Eigen::Vector3d>> new_landmarks;  ///< map frame
+  bool final = false;
+};
+
+struct RefreshRequest {
+  bool final = false;
+};
+
+/// A secondary grid built by the refresh thread, waiting for the swap.
+struct RefreshedGrid {
+  std::unique_ptr<mapping::TsdfGrid> grid;
+  std::vector<std::pair<KeyframeId, Pose>> poses;  ///< the snapshot it was built with
+  std::size_t last_keyframe_index = 0;  ///< frame index of the snapshot's newest keyframe
+  std::uint64_t version = 0;
+};
+
+/// A frame fused into the primary grid, kept for the replay into a secondary.
+struct ReplayFrame {
+  std::size_t index = 0;
+  KeyframeId reference;
+  Pose T_ref_c = Pose::Identity();
+  cv::Mat depth, color;
+  bool is_keyframe = false;
+};
+
+/// Per-frame bookkeeping for the trajectory.
+struct FrameRecord {
+  FrameId frame;
+  TimeNs t_ns = 0;
+  KeyframeId reference;
+  Pose T_ref_c = Pose::Identity();  ///< relative to the reference keyframe (odometry)
+  Pose T_o_c = Pose::Identity();
+};
+
+double MovedDeg(const Pose& a, const Pose& b) {
+  return RotationAngleRad(a.inverse() * b) * 180.0 / M_PI;
+}
+
+}  // namespace
+
+struct Pipeline::State {
+  explicit State(const PipelineOptions& o)
+      : loaded(o.queue_capacity),
+        tracked(o.queue_capacity),
+        ba_requests(1024),
+        refresh_requests(1024) {}
+
+  // Set in the constructor.
+  Camera camera;
+  std::optional<StereoRig> rig;
+  std::optional<Trajectory> supplied_poses;
+  std::size_t total = 0;
+  bool use_store = false;  ///< VO with BA: keyframes go to the store
+  std::unique_ptr<KeyframeStore> store;
+
+  BoundedQueue<LoadedFrame> loaded;
+  BoundedQueue<TrackedFrame> tracked;
+  BoundedQueue<BaRequest> ba_requests;
+  BoundedQueue<RefreshRequest> refresh_requests;
+
+  // Failure of any thread: the first exception wins, every queue closes.
+  std::mutex error_mutex;
+  std::exception_ptr error;
+  std::atomic<bool> failed{false};
+
+  std::atomic<bool> ba_abort{false};
+
+  // The refresh thread's grid, waiting for the mapping thread's swap.
+  std::mutex slot_mutex;
+  std::condition_variable slot_cv;
+  std::optional<RefreshedGrid> slot;
+  bool refresh_done = false;  ///< the refresh thread has exited (under slot_mutex)
+  bool ba_done = false;       ///< the BA thread has exited (under slot_mutex)
+
+  // The replay floor: while a refresh builds from a snapshot, frames after its newest keyframe
+  // must stay in the replay buffer (under floor_mutex).
+  std::mutex floor_mutex;
+  bool refresh_in_flight = false;
+  std::size_t in_flight_last_keyframe_index = 0;
+
+  // Progress (any thread reads).
+  std::atomic<std::size_t> frames_read{0}, frames_fused{0}, keyframes{0}, voxels{0};
+  std::atomic<std::size_t> ba_runs{0}, refreshes{0}, frames_lost{0};
+  std::atomic<bool> ba_running{false}, refresh_running{false};
+
+  // Written by one thread each, read after the joins.
+  PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters,
+      refresh_counters;
+  StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times;
+  std::vector<FrameRecord> records;            ///< mapping thread
+  std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
+  std::size_t landmarks = 0;                   ///< BA thread
+  bool interrupted = false;                    ///< loader thread
+
+  void Fail(std::exception_ptr e) {
+    {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = e;
+    }
+    failed = true;
+    ba_abort = true;
+    loaded.Close();
+    tracked.Close();
+    ba_requests.Close();
+    refresh_requests.Close();
+    std::lock_guard<std::mutex> lock(slot_mutex);
+    slot_cv.notify_all();
+  }
+};
+
+Pipeline::Pipeline(const PipelineOptions& options, const DatasetReader& reader)
+    : options_(options), reader_(reader), state_(std::make_unique<State>(options)) {
+  options_.Check();
+  State& s = *state_;
+  const DatasetInfo& info = reader.Info();
+  s.camera = info.camera;
+  s.rig = info.stereo;
+  s.total =
+      options_.max_frames > 0 ? std::min(info.num_frames, options_.max_frames) : info.num_frames;
+  if (!info.has_depth && !info.stereo) {
+    throw InputError(info.path, "the dataset has neither depth images nor stereo pairs");
+  }
+  if (options_.pose_source == PoseSource::kSupplied) {
+    s.supplied_poses = reader.Poses();
+    if (!s.supplied_poses) {
+      throw InputError(ErrorContext{info.path, 0, "pose_source"},
+                       "supplied, but the dataset has no poses (use pose_source: vo)");
+    }
+    // Without observations there is nothing to bundle-adjust, hence nothing to refresh.
+    options_.ba.enabled = false;
+    options_.refresh.enabled = false;
+  }
+  if (!options_.ba.enabled) options_.refresh.enabled = false;
+  s.use_store = options_.pose_source == PoseSource::kVo && options_.ba.enabled;
+  if (s.use_store) {
+    options_.keyframes.Check();
+    s.store = std::make_unique<KeyframeStore>(options_.keyframes);
+  }
+}
+
+Pipeline::~Pipeline() = default;
+
+PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
+                             const std::function<void(const PipelineProgress&)>& progress,
+                             double progress_period_s) {
+  State& s = *state_;
+  const PipelineOptions& o = options_;
+  const auto start = Clock::now();
+  auto guarded = [&s](auto&& body) {
+    return [&s, body]() {
+      try {
+        body();
+      } catch (...) {
+        s.Fail(std::current_exception());
+      }
+    };
+  };
+
+  // ---- loader: reads frames in order; a frame that fails to decode is skipped and counted.
+  auto loader = [&] {
+    for (std::size_t i = 0; i < s.total && !s.failed; ++i) {
+      if (stop && stop->load()) {
+        s.interrupted = true;
+        break;
+      }
+      std::shared_ptr<const Frame> frame;
+      const auto t0 = Clock::now();
+      try {
+        frame = std::make_shared<const Frame>(reader_.Read(i));
+      } catch (const InputError& e) {
+        Log().warn("run: frame {} skipped: {}", i, e.what());
+        ++s.loader_counters.frames_skipped;
+        ++s.frames_read;
+        ++s.loader_counters.frames_read;
+        continue;
+      }
+      s.loader_times.Add("read", MsSince(t0));
+      ++s.frames_read;
+      ++s.loader_counters.frames_read;
+      if (!s.loaded.Push({i, std::move(frame)})) break;
+    }
+    s.loaded.Close();
+  };
+
+  // ---- tracking: VO (or the supplied pose) and the depth to fuse.
+  auto tracking_body = [&] {
+    std::optional<tracking::Tracker> tracker;
+    if (o.pose_source == PoseSource::kVo) tracker.emplace(o.tracker, s.camera, s.rig);
+    std::int64_t next_keyframe = 0;
+    std::optional<Pose> last_keyframe_pose;
+    std::size_t last_keyframe_index = 0;
+    while (std::optional<LoadedFrame> item = s.loaded.Pop()) {
+      TrackedFrame t;
+      t.index = item->index;
+      t.frame = item->frame;
+      const Frame& frame = *item->frame;
+      if (tracker) {
+        const auto t0 = Clock::now();
+        t.tracking = tracker->Track(frame);
+        s.tracking_times.Add("track", MsSince(t0));
+        t.T_o_c = t.tracking.T_w_c;
+        t.lost = t.tracking.status == tracking::TrackingStatus::kLost;
+        t.is_keyframe = t.tracking.is_keyframe && !t.lost;
+        t.keyframe = t.tracking.keyframe;
+      } else {
+        const auto& poses = *s.supplied_poses;
+        if (item->index >= poses.size()) {
+          throw InputError(reader_.Info().path,
+                           "supplied poses end before frame " + std::to_string(item->index));
+        }
+        t.T_o_c = poses[item->index].T_w_c;
+        const SuppliedKeyframeOptions& k = o.supplied_keyframes;
+        t.is_keyframe = !last_keyframe_pose ||
+                        t.index - last_keyframe_index >= static_cast<std::size_t>(k.every_frames) ||
+                        (last_keyframe_pose->translation() - t.T_o_c.translation()).norm() >
+                            k.max_translation_m ||
+                        MovedDeg(*last_keyframe_pose, t.T_o_c) > k.max_rotation_deg;
+        if (t.is_keyframe) {
+          t.keyframe = KeyframeId(next_keyframe++);
+          last_keyframe_pose = t.T_o_c;
+          last_keyframe_index = t.index;
+        }
+      }
+      if (t.lost) {
+        ++s.tracking_counters.frames_lost;
+        ++s.frames_lost;
+      } else {
+        ++s.tracking_counters.frames_tracked;
+      }
+      if (o.grid.use_color) {
+        if (!frame.color.empty()) {
+          t.color = frame.color;
+        } else if (!frame.gray.empty()) {
+          cv::cvtColor(frame.gray, t.color, cv::COLOR_GRAY2BGR);
+        }
+      }
+      if (frame.HasDepth()) {
+        t.depth = frame.depth;
+      } else if (frame.IsStereo() && s.rig && !t.lost) {
+        const auto t0 = Clock::now();
+        t.depth = tracking::DisparityToDepth(
+            tracking::ComputeDisparity(frame.gray, frame.gray_right, o.dense_stereo), *s.rig);
+        s.tracking_times.Add("dense_stereo", MsSince(t0));
+      }
+      if (!s.tracked.Push(std::move(t))) break;
+    }
+    s.tracked.Close();
+  };
+
+  // ---- mapping: the only writer of the primary grid; keyframes to the store; replay and swap.
+  auto mapping_body = [&] {
+    s.primary = std::make_shared<mapping::TsdfGrid>(o.grid);
+    const std::unique_ptr<mapping::Integrator> integrator =
+        mapping::MakeIntegrator(o.integrator, o.integrator_options);
+    DepthFilterChain filters(o.filters);
+    PipelineCounters& c = s.mapping_counters;
+    StageTimes& times = s.mapping_times;
+    std::unordered_map<std::int64_t, Pose> T_o_k;  // odometry pose of each keyframe
+    KeyframeId reference;                          // newest keyframe
+    std::size_t reference_index = 0;
+    std::map<std::int64_t, Pose> supplied_keyframe_poses;  // supplied mode: T_w_k = T_o_k
+    std::deque<ReplayFrame> replay;
+    std::size_t frames_in_grid = 0, keyframes_in_grid = 0;
+
+    auto T_w_k = [&](KeyframeId k) {
+      return s.use_store ? s.store->T_w_c(k) : T_o_k.at(k.value());
+    };
+    // Drops replay frames no future refresh can need (DESIGN.md step 7).
+    auto trim_replay = [&] {
+      std::size_t floor = reference_index;
+      {
+        std::lock_guard<std::mutex> lock(s.floor_mutex);
+        if (s.refresh_in_flight) floor = std::min(floor, s.in_flight_last_keyframe_index);
+      }
+      while (!replay.empty() && replay.front().index <= floor) replay.pop_front();
+      while (replay.size() > static_cast<std::size_t>(o.refresh.max_replay_frames)) {
+        replay.pop_front();
+        ++c.frames_not_replayed;
+      }
+    };
+    // At a frame boundary: take a refreshed grid, replay, swap.
+    auto swap_if_ready = [&] {
+      std::optional<RefreshedGrid> refreshed;
+      {
+        std::lock_guard<std::mutex> lock(s.slot_mutex);
+        if (!s.slot) return;
+        refreshed = std::move(s.slot);
+        s.slot.reset();
+      }
+      const auto t0 = Clock::now();
+      std::size_t replayed = 0, replayed_keyframes = 0;
+      for (const ReplayFrame& f : replay) {
+        if (f.index <= refreshed->last_keyframe_index) continue;
+        const Pose T_w_c = T_w_k(f.reference) * f.T_ref_c;
+        const auto t1 = Clock::now();
+        integrator->Integrate(f.depth, s.camera, T_w_c, refreshed->grid.get(), f.color);
+        times.Add("replay", MsSince(t1));
+        ++replayed;
+        if (f.is_keyframe) ++replayed_keyframes;
+      }
+      s.primary = std::shared_ptr<mapping::TsdfGrid>(std::move(refreshed->grid));
+      // The secondary holds the snapshot's keyframes and every replayed frame (keyframes after
+      // the snapshot among them).
+      frames_in_grid = refreshed->poses.size() + replayed;
+      keyframes_in_grid = refreshed->poses.size() + replayed_keyframes;
+      c.frames_replayed += replayed;
+      ++c.refreshes;
+      ++s.refreshes;
+      {
+        std::lock_guard<std::mutex> lock(s.floor_mutex);
+        s.refresh_in_flight = false;
+      }
+      {
+        std::lock_guard<std::mutex> lock(s.slot_mutex);
+        s.slot_cv.notify_all();  // the refresh thread waits for the swap
+      }
+      times.Add("swap_stall", MsSince(t0));
+      trim_replay();
+      Log().debug("run: refresh swapped in ({} keyframes, {} frames replayed, {:.0f} ms stall)",
+                 keyframes_in_grid, replayed, MsSince(t0));
+    };
+
+    while (std::optional<TrackedFrame> item = s.tracked.Pop()) {
+      swap_if_ready();
+      TrackedFrame& t = *item;
+      const Frame& frame = *t.frame;
+      Pose T_w_c = t.T_o_c;
+      Pose T_ref_c = Pose::Identity();
+      if (t.is_keyframe) {
+        // Insertion pose: through the previous reference keyframe's corrected pose.
+        Pose T_w_new = t.T_o_c;
+        if (reference.valid() && s.use_store) {
+          T_w_new = T_w_k(reference) * (T_o_k.at(reference.value()).inverse() * t.T_o_c);
+        }
+        T_o_k[t.keyframe.value()] = t.T_o_c;
+        reference = t.keyframe;
+        reference_index = t.index;
+        T_w_c = T_w_new;
+        if (s.use_store) {
+          Keyframe kf;
+          kf.id = t.keyframe;
+          kf.frame = frame.id;
+          kf.t_ns = frame.t_ns;
+          kf.T_w_c = T_w_new;
+          kf.covariance = t.tracking.covariance;
+          kf.covariance_ok = t.tracking.covariance_ok;
+          const double level_scale = o.tracker.features.pyramid_scale;
+          for (const tracking::Observation& ob : t.tracking.observations) {
+            optimization::BaObservation b;
+            b.keyframe = kf.id;
+            b.landmark = ob.landmark;
+            b.u = ob.u;
+            b.v = ob.v;
+            b.u_right = ob.u_right;
+            b.sigma_px = o.tracker.sigma_px * std::pow(level_scale, ob.octave);
+            kf.observations.push_back(b);
+          }
+          // Depth (after the filters, below) and colour are added with the images.
+          BaRequest request;
+          const Pose T_w_o = T_w_new * t.T_o_c.inverse();
+          for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
+            request.new_landmarks.emplace_back(l.id, T_w_o * l.p_w);
+          }
+          cv::Mat depth = t.depth.empty() ? cv::Mat() : t.depth.clone();
+          if (!depth.empty()) filters.Apply(&depth, s.camera, T_w_c, &times);
+          kf.images.depth = depth;
+          kf.images.color = t.color;
+          t.depth = depth;  // fused below without filtering twice
+          s.store->Add(std::move(kf));
+          s.ba_abort = true;  // a running solve gives way to the new keyframe
+          s.ba_requests.Push(std::move(request));
+        }
+        ++c.keyframes;
+        ++s.keyframes;
+      } else if (reference.valid()) {
+        T_ref_c = T_o_k.at(reference.value()).inverse() * t.T_o_c;
+        T_w_c = T_w_k(reference) * T_ref_c;
+      }
+      s.records.push_back({frame.id, frame.t_ns, reference, T_ref_c, t.T_o_c});
+      if (t.lost || t.depth.empty()) continue;
+      cv::Mat depth = t.depth;
+      if (!(t.is_keyframe && s.use_store)) {
+        if (!filters.empty()) {
+          depth = depth.clone();
+          filters.Apply(&depth, s.camera, T_w_c, &times);
+        }
+      }
+      const cv::Mat color = t.color;
+      {
+        const auto t0 = Clock::now();
+        integrator->Integrate(depth, s.camera, T_w_c, s.primary.get(), color);
+        times.Add("integrate", MsSince(t0));
+      }
+      ++c.frames_fused_primary;
+      ++s.frames_fused;
+      ++frames_in_grid;
+      if (t.is_keyframe) ++keyframes_in_grid;
+      if (o.refresh.enabled) {
+        replay.push_back({t.index, reference, T_ref_c, depth, color, t.is_keyframe});
+        trim_replay();
+      }
+      if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
+    }
+    if (s.failed) return;
+
+    // End of the data: final BA, final refresh, swap (DESIGN.md step 8).
+    if (s.use_store) {
+      s.ba_requests.Push(BaRequest{{}, true});
+      s.ba_requests.Close();
+      std::unique_lock<std::mutex> lock(s.slot_mutex);
+      s.slot_cv.wait(lock, [&] { return s.ba_done || s.failed; });
+    }
+    if (o.refresh.enabled) {
+      s.refresh_requests.Push(RefreshRequest{true});
+      s.refresh_requests.Close();
+      for (;;) {
+        {
+          std::unique_lock<std::mutex> lock(s.slot_mutex);
+          s.slot_cv.wait(lock, [&] { return s.slot || s.refresh_done || s.failed; });
+          if (s.failed || (!s.slot && s.refresh_done)) break;
+        }
+        swap_if_ready();
+      }
+    }
+    c.frames_in_final_grid = frames_in_grid;
+    c.keyframes_in_final_grid = keyframes_in_grid;
+    s.voxels = s.primary->ActiveVoxelCount();
+  };
+
+  // ---- BA: local BA per new keyframe, global every N keyframes and at the end.
+  auto ba_body = [&] {
+    std::unordered_map<std::int64_t, Eigen::Vector3d> landmarks;
+    std::unordered_map<std::int64_t, std::vector<optimization::BaObservation>> observations;
+    std::unordered_map<std::int64_t, std::vector<std::int64_t>> observers;  // landmark -> kfs
+    const optimization::BundleAdjuster local(o.ba.local);
+    const optimization::BundleAdjuster global(o.ba.global);
+    optimization::PinholeParams camera;
+    camera.fx = s.camera.fx;
+    camera.fy = s.camera.fy;
+    camera.cx = s.camera.cx;
+    camera.cy = s.camera.cy;
+    camera.baseline_m = s.rig ? s.rig->baseline_m : o.tracker.rgbd_virtual_baseline_m;
+    std::size_t since_global = 0;
+    PipelineCounters& c = s.ba_counters;
+    while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
+      bool final = request->final;
+      std::size_t new_keyframes = final ? 0 : 1;
+      auto absorb = [&](const BaRequest& r) {
+        for (const auto& [id, p] : r.new_landmarks) landmarks[id.value()] = p;
+      };
+      absorb(*request);
+      while (std::optional<BaRequest> more = s.ba_requests.TryPop()) {
+        absorb(*more);
+        final = final || more->final;
+        if (!more->final) ++new_keyframes;
+      }
+      s.ba_abort = false;
+      since_global += new_keyframes;
+      const bool do_global =
+          final ? o.ba.global_at_end
+                : (o.ba.global_every_keyframes > 0 &&
+                   since_global >= static_cast<std::size_t>(o.ba.global_every_keyframes));
+      if (final && !do_global) break;
+      const int window = do_global ? 0 : o.ba.local.local_window_keyframes;
+
+      // The problem: the window's keyframes, the landmarks they observe, and every other
+      // keyframe observing those (fixed by the adjuster, outside the window). Observations of a
+      // keyframe never change: they are read from the store once.
+      const std::vector<std::pair<KeyframeId, Pose>> poses = s.store->Poses();
+      for (const auto& [id, pose] : poses) {
+        if (observations.count(id.value())) continue;
+        std::vector<optimization::BaObservation>& obs = observations[id.value()];
+        obs = s.store->Info(id).observations;
+        for (const auto& ob : obs) observers[ob.landmark.value()].push_back(id.value());
+      }
+      if (poses.size() < 2) continue;
+      const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
+                                         ? poses.size() - static_cast<std::size_t>(window)
+                                         : 0;
+      std::unordered_set<std::int64_t> used_landmarks, used_keyframes;
+      for (std::size_t k = first_free; k < poses.size(); ++k) {
+        used_keyframes.insert(poses[k].first.value());
+        for (const auto& ob : observations.at(poses[k].first.value())) {
+          if (landmarks.count(ob.landmark.value())) used_landmarks.insert(ob.landmark.value());
+        }
+      }
+      for (std::int64_t l : used_landmarks) {
+        for (std::int64_t k : observers.at(l)) used_keyframes.insert(k);
+      }
+      optimization::BaProblem problem;
+      problem.camera = camera;
+      for (std::size_t k = 0; k < poses.size(); ++k) {
+        const std::int64_t id = poses[k].first.value();
+        if (!used_keyframes.count(id)) continue;
+        problem.keyframes.push_back({poses[k].first, poses[k].second, k == 0});
+        for (const auto& ob : observations.at(id)) {
+          if (used_landmarks.count(ob.landmark.value())) problem.observations.push_back(ob);
+        }
+      }
+      for (std::int64_t id : used_landmarks) {
+        problem.landmarks.push_back({LandmarkId(id), landmarks.at(id), false});
+      }
+      s.ba_running = true;
+      const auto t0 = Clock::now();
+      const optimization::BaResult result =
+          (do_global ? global : local).Solve(&problem, final ? nullptr : &s.ba_abort);
+      s.ba_times.Add(do_global ? "ba_global" : "ba", MsSince(t0));
+      s.ba_running = false;
+      ++c.ba_runs;
+      ++s.ba_runs;
+      if (do_global) {
+        ++c.global_ba_runs;
+        since_global = 0;
+      }
+      if (result.summary.termination == optimization::SolveTermination::kAborted) ++c.ba_aborted;
+      if (!result.summary.usable) continue;
+      ++c.ba_usable;
+      std::vector<std::pair<KeyframeId, Pose>> updated;
+      for (std::size_t k = 0; k < problem.keyframes.size(); ++k) {
+        const auto& kf = problem.keyframes[k];
+        if (!kf.fixed) updated.emplace_back(kf.id, kf.T_w_c);
+      }
+      s.store->SetPoses(updated);
+      for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
+      if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
+    }
+    s.landmarks = landmarks.size();
+    std::lock_guard<std::mutex> lock(s.slot_mutex);
+    s.ba_done = true;
+    s.slot_cv.notify_all();
+  };
+
+  // ---- refresh: a secondary grid from the keyframes when their poses moved.
+  auto refresh_body = [&] {
+    const std::unique_ptr<mapping::Integrator> integrator =
+        mapping::MakeIntegrator(o.integrator, o.integrator_options);
+    std::unordered_map<std::int64_t, Pose> fused_with;  // pose each keyframe was fused with
+    std::unordered_map<std::int64_t, std::size_t> frame_index;
+    PipelineCounters& c = s.refresh_counters;
+    while (std::optional<RefreshRequest> request = s.refresh_requests.Pop()) {
+      bool final = request->final;
+      while (std::optional<RefreshRequest> more = s.refresh_requests.TryPop()) {
+        final = final || more->final;
+      }
+      if (final && !o.refresh.at_end) break;
+      std::vector<std::pair<KeyframeId, Pose>> poses;
+      std::uint64_t version = 0;
+      {
+        std::lock_guard<std::mutex> lock(s.floor_mutex);
+        poses = s.store->Poses(&version);
+        if (poses.empty()) continue;
+        for (const auto& [id, pose] : poses) {
+          if (!fused_with.count(id.value())) {
+            const KeyframeInfo info = s.store->Info(id);
+            fused_with[id.value()] = info.T_w_c_initial;
+            frame_index[id.value()] = static_cast<std::size_t>(info.frame.value());
+          }
+        }
+        double moved_m = 0.0, moved_deg = 0.0;
+        for (const auto& [id, pose] : poses) {
+          const Pose& before = fused_with.at(id.value());
+          moved_m = std::max(moved_m, (pose.translation() - before.translation()).norm());
+          moved_deg = std::max(moved_deg, MovedDeg(before, pose));
+        }
+        if (moved_m < o.refresh.min_translation_m && moved_deg < o.refresh.min_rotation_deg) {
+          continue;
+        }
+        s.refresh_in_flight = true;
+        s.in_flight_last_keyframe_index = frame_index.at(poses.back().first.value());
+      }
+      s.refresh_running = true;
+      const auto t0 = Clock::now();
+      auto grid = std::make_unique<mapping::TsdfGrid>(o.grid);
+      for (const auto& [id, pose] : poses) {
+        if (s.failed) break;
+        const std::shared_ptr<const KeyframeImages> images = s.store->Images(id);
+        if (images->depth.empty()) continue;
+        integrator->Integrate(images->depth, s.camera, pose, grid.get(), images->color);
+      }
+      s.refresh_times.Add("refresh", MsSince(t0));
+      s.refresh_running = false;
+      if (s.failed) break;
+      RefreshedGrid refreshed;
+      refreshed.grid = std::move(grid);
+      refreshed.poses = poses;
+      refreshed.last_keyframe_index = frame_index.at(poses.back().first.value());
+      refreshed.version = version;
+      std::unique_lock<std::mutex> lock(s.slot_mutex);
+      s.slot = std::move(refreshed);
+      s.slot_cv.notify_all();
+      // Wait for the swap: the next refresh compares against the poses now in the grid.
+      s.slot_cv.wait(lock, [&] { return !s.slot || s.failed; });
+      if (s.failed) break;
+      for (const auto& [id, pose] : poses) fused_with[id.value()] = pose;
+    }
+    std::lock_guard<std::mutex> lock(s.slot_mutex);
+    s.refresh_done = true;
+    s.slot_cv.notify_all();
+    (void)c;
+  };
+
+  std::vector<std::thread> threads;
+  threads.emplace_back(guarded(loader));
+  threads.emplace_back(guarded(tracking_body));
+  threads.emplace_back(guarded(mapping_body));
+  if (s.use_store) threads.emplace_back(guarded(ba_body));
+  if (o.refresh.enabled) threads.emplace_back(guarded(refresh_body));
+  // If BA or refresh is off, its "done" flag is set now so the mapping thread never waits on it.
+  if (!s.use_store || !o.refresh.enabled) {
+    std::lock_guard<std::mutex> lock(s.slot_mutex);
+    if (!s.use_store) s.ba_done = true;
+    if (!o.refresh.enabled) s.refresh_done = true;
+  }
+
+  if (progress) {
+    // The calling thread reports progress until the mapping thread is done (periodic, not a
+    // polling loop of the pipeline: nothing waits on it).
+    std::mutex m;
+    std::condition_variable cv;
+    std::atomic<bool> done{false};
+    std::thread waiter([&] {
+      threads[2].join();
+      std::lock_guard<std::mutex> lock(m);
+      done = true;
+      cv.notify_all();
+    });
+    std::unique_lock<std::mutex> lock(m);
+    while (!done) {
+      PipelineProgress p;
+      p.frames_read = s.frames_read;
+      p.frames_fused = s.frames_fused;
+      p.total = s.total;
+      p.keyframes = s.keyframes;
+      p.voxels = s.voxels;
+      p.ba_runs = s.ba_runs;
+      p.refreshes = s.refreshes;
+      p.frames_lost = s.frames_lost;
+      p.ba_running = s.ba_running;
+      p.refresh_running = s.refresh_running;
+      lock.unlock();
+      progress(p);
+      lock.lock();
+      cv.wait_for(lock, std::chrono::duration<double>(progress_period_s),
+                  [&] { return done.load(); });
+    }
+    lock.unlock();
+    waiter.join();
+    for (std::size_t i = 0; i < threads.size(); ++i) {
+      if (i != 2) threads[i].join();
+    }
+  } else {
+    for (std::thread& t : threads) t.join();
+  }
+  if (s.error) std::rethrow_exception(s.error);
+
+  PipelineResult r;
+  r.grid = s.primary;
+  PipelineCounters& c = r.counters;
+  c = s.mapping_counters;
+  c.frames_read = s.loader_counters.frames_read;
+  c.frames_skipped = s.loader_counters.frames_skipped;
+  c.frames_tracked = s.tracking_counters.frames_tracked;
+  c.frames_lost = s.tracking_counters.frames_lost;
+  c.ba_runs = s.ba_counters.ba_runs;
+  c.ba_usable = s.ba_counters.ba_usable;
+  c.ba_aborted = s.ba_counters.ba_aborted;
+  c.global_ba_runs = s.ba_counters.global_ba_runs;
+  r.times.Merge(s.loader_times);
+  r.times.Merge(s.tracking_times);
+  r.times.Merge(s.mapping_times);
+  r.times.Merge(s.ba_times);
+  r.times.Merge(s.refresh_times);
+  for (const FrameRecord& f : s.records) {
+    Pose T_w_c = f.T_o_c;
+    if (f.reference.valid() && s.use_store) T_w_c = s.store->T_w_c(f.reference) * f.T_ref_c;
+    r.trajectory.Add(f.t_ns, T_w_c);
+    r.trajectory_vo.Add(f.t_ns, f.T_o_c);
+    r.trajectory_frames.push_back(f.frame);
+  }
+  if (s.store) r.keyframe_stats = s.store->stats();
+  r.landmarks = s.landmarks;
+  r.interrupted = s.interrupted;
+  r.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
+  return r;
+}
+
+}  // namespace dg::pipeline

@@ -1,0 +1,170 @@
+#pragma once
+// The system of `dualgrid run` (DESIGN.md "One frame's path", issues 6 and 7; docs/pipeline.md):
+//
+//   loader ──queue──> tracking (VO or supplied poses, dense stereo depth) ──queue──> mapping
+//                                                                                   │   ▲
+//              keyframes ─> KeyframeStore ─> BA thread (local / global Ceres BA)    │   │
+//                                              └─ poses moved ─> refresh thread ────┘   │
+//                                                   (secondary grid from the keyframes) ┘
+//
+// The mapping thread is the only writer of the primary grid. The refresh thread builds a
+// secondary grid with the same integrator over the stored keyframes with corrected poses and
+// hands it to the mapping thread, which, at a frame boundary, replays the frames fused since the
+// snapshot's last keyframe into it (poses corrected through their reference keyframe) and swaps
+// the two shared_ptrs. Counters prove that no frame is lost.
+//
+// Pose bookkeeping: the tracker works in its own odometry frame "o" and is never moved. Every
+// frame is tied to a reference keyframe k (the newest keyframe when it was tracked) by the
+// odometry relative pose T_k_c = T_o_k^-1 T_o_c, and its map pose is T_w_c = T_w_k T_k_c with the
+// keyframe's current (bundle-adjusted) pose T_w_k from the store. So a BA correction of a
+// keyframe moves the frames after it, the trajectory written at the end and the next frames
+// fused (the tracker's current pose is corrected through its reference keyframe).
+//
+// Threads: Run() starts loader, tracking, mapping, BA and refresh threads and joins them; all
+// talk through BoundedQueue (app/bounded_queue.h). The first exception in any thread stops the
+// others (queues closed) and is rethrown by Run().
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "app/keyframe_store.h"
+#include "app/mapping_setup.h"
+#include "core/timing.h"
+#include "core/trajectory.h"
+#include "io/dataset_reader.h"
+#include "mapping/integrator.h"
+#include "mapping/tsdf_grid.h"
+#include "optimization/bundle_adjustment.h"
+#include "tracking/dense_stereo.h"
+#include "tracking/tracker.h"
+
+namespace dg::pipeline {
+
+enum class PoseSource { kVo, kSupplied };
+/// "vo" | "supplied"; throws InputError (key pose_source) otherwise.
+PoseSource ParsePoseSource(const std::string& name);
+const char* PoseSourceName(PoseSource source);
+
+struct BaThreadOptions {
+  bool enabled = true;  ///< bundle adjustment in the background (needs pose_source vo)
+  /// Local BA after each new keyframe (local_window_keyframes > 0) ...
+  optimization::BaOptions local;
+  /// ... and a global BA every this many keyframes (0 = never during the run).
+  int global_every_keyframes = 0;
+  /// A global BA after the last frame, before the final refresh.
+  bool global_at_end = true;
+  optimization::BaOptions global;
+  void Check() const;
+};
+
+struct RefreshOptions {
+  bool enabled = true;  ///< rebuild the map from the keyframes when their poses moved
+  /// A refresh starts when a keyframe's pose moved more than this since it was fused, m or deg.
+  double min_translation_m = 0.05;
+  double min_rotation_deg = 0.5;
+  /// Frames kept for the replay into the secondary grid (their depth is held in memory); frames
+  /// beyond this are dropped from the replay and counted (frames_not_replayed).
+  int max_replay_frames = 400;
+  /// Refresh once more after the final BA so the map carries the final poses.
+  bool at_end = true;
+  void Check() const;
+};
+
+/// Keyframe choice when poses are supplied (no tracker): every N frames, or after this motion.
+struct SuppliedKeyframeOptions {
+  int every_frames = 10;
+  double max_translation_m = 0.3;
+  double max_rotation_deg = 15.0;
+};
+
+struct PipelineOptions {
+  PoseSource pose_source = PoseSource::kVo;
+  mapping::TsdfGridOptions grid;
+  std::string integrator = "rfusion";
+  mapping::IntegratorOptions integrator_options;
+  DepthFilterOptions filters;
+  tracking::TrackerOptions tracker;
+  /// Dense depth from stereo pairs (datasets without depth images).
+  tracking::DenseStereoOptions dense_stereo;
+  BaThreadOptions ba;
+  RefreshOptions refresh;
+  KeyframeStoreOptions keyframes;
+  SuppliedKeyframeOptions supplied_keyframes;
+  std::size_t queue_capacity = 4;  ///< frames between two threads
+  std::size_t max_frames = 0;      ///< 0 = every frame of the dataset
+  void Check() const;
+};
+
+/// What the system did; every frame read is accounted for.
+struct PipelineCounters {
+  std::size_t frames_read = 0;
+  std::size_t frames_skipped = 0;  ///< failed to read / decode (InputError), counted, not fatal
+  std::size_t frames_tracked = 0;
+  std::size_t frames_lost = 0;
+  std::size_t frames_fused_primary = 0;
+  std::size_t frames_replayed = 0;
+  std::size_t frames_not_replayed = 0;  ///< beyond refresh.max_replay_frames
+  std::size_t frames_in_final_grid = 0;
+  std::size_t keyframes = 0;
+  std::size_t keyframes_in_final_grid = 0;
+  std::size_t ba_runs = 0;
+  std::size_t ba_usable = 0;
+  std::size_t ba_aborted = 0;
+  std::size_t global_ba_runs = 0;
+  std::size_t loops_accepted = 0;
+  std::size_t loops_rejected = 0;
+  std::size_t refreshes = 0;
+  std::size_t refreshes_discarded = 0;  ///< built but superseded before the swap
+};
+
+struct PipelineResult {
+  std::shared_ptr<const mapping::TsdfGrid> grid;  ///< the final primary grid
+  Trajectory trajectory;     ///< every tracked frame, final (corrected) poses, T_w_c
+  Trajectory trajectory_vo;  ///< the same frames, odometry poses (no correction)
+  std::vector<FrameId> trajectory_frames;
+  PipelineCounters counters;
+  /// Stage times, ms: read, track, dense_stereo, filter, integrate, ba, ba_global, refresh,
+  /// swap_stall (replay + swap in the mapping thread), replay.
+  StageTimes times;
+  KeyframeStore::Stats keyframe_stats{};
+  std::size_t landmarks = 0;
+  bool interrupted = false;  ///< stopped by the stop flag before the end of the data
+  double wall_s = 0.0;
+};
+
+/// A snapshot of the progress for the terminal, taken from atomics (any thread).
+struct PipelineProgress {
+  std::size_t frames_read = 0, frames_fused = 0, total = 0, keyframes = 0, voxels = 0;
+  std::size_t ba_runs = 0, refreshes = 0, frames_lost = 0;
+  bool ba_running = false, refresh_running = false;
+};
+
+class Pipeline {
+ public:
+  /// `reader` must outlive Run(). Throws InputError when the options do not fit the dataset
+  /// (e.g. pose_source supplied without poses, VO without stereo or depth).
+  Pipeline(const PipelineOptions& options, const DatasetReader& reader);
+  ~Pipeline();
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  /// Runs to the end of the data, or until `stop` becomes true (then finishes the frames in
+  /// flight, and the result is marked interrupted). `progress` (may be empty) is called on the
+  /// calling thread about every `progress_period_s`.
+  PipelineResult Run(const std::atomic<bool>* stop = nullptr,
+                     const std::function<void(const PipelineProgress&)>& progress = {},
+                     double progress_period_s = 0.5);
+
+  const PipelineOptions& options() const { return options_; }
+
+ private:
+  struct State;
+  PipelineOptions options_;
+  const DatasetReader& reader_;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace dg::pipeline

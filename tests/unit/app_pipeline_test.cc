@@ -1,0 +1,274 @@
+// The threads of `dualgrid run` (app/pipeline.h): queues, the supplied-pose path against a
+// sequential reference, VO with BA and refresh on a synthetic street against ground truth,
+// stop, and faults in the middle of a sequence.
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <stdexcept>
+#include <thread>
+
+#include "app/bounded_queue.h"
+#include "app/pipeline.h"
+#include "core/error.h"
+#include "eval/surface_eval.h"
+#include "eval/trajectory_eval.h"
+#include "io/dataset_reader.h"
+#include "io/ply.h"
+#include "io/synth/generator.h"
+#include "mapping/mesh_extraction.h"
+#include "tests/support/test_support.h"
+
+namespace dg::pipeline {
+namespace {
+
+TEST(BoundedQueue, EveryItemArrivesOnceAndCloseWakesEveryone) {
+  BoundedQueue<int> q(3);
+  std::atomic<long> sum{0};
+  std::atomic<int> count{0};
+  std::vector<std::thread> consumers;
+  for (int c = 0; c < 2; ++c) {
+    consumers.emplace_back([&] {
+      while (std::optional<int> v = q.Pop()) {
+        sum += *v;
+        ++count;
+      }
+    });
+  }
+  std::vector<std::thread> producers;
+  for (int p = 0; p < 2; ++p) {
+    producers.emplace_back([&, p] {
+      for (int i = 1; i <= 1000; ++i) ASSERT_TRUE(q.Push(p * 1000 + i));
+    });
+  }
+  for (std::thread& t : producers) t.join();
+  q.Close();
+  for (std::thread& t : consumers) t.join();
+  EXPECT_EQ(count.load(), 2000);
+  EXPECT_EQ(sum.load(), 2001000L);  // sum of 1..2000
+  EXPECT_LE(q.high_water(), 3u);
+  EXPECT_FALSE(q.Push(7));  // closed: dropped
+  EXPECT_FALSE(q.Pop().has_value());
+}
+
+TEST(BoundedQueue, CloseReleasesABlockedProducer) {
+  BoundedQueue<int> q(1);
+  ASSERT_TRUE(q.Push(1));
+  std::atomic<bool> returned{false}, result{true};
+  std::thread producer([&] {
+    result = q.Push(2);  // blocks: full
+    returned = true;
+  });
+  q.Close();
+  producer.join();
+  EXPECT_TRUE(returned);
+  EXPECT_FALSE(result);
+  EXPECT_EQ(q.Pop().value(), 1);  // what was queued before the close still drains
+}
+
+// A small room rendered with exact depth and poses (TUM layout).
+std::string SmallRoom(const test::TempDir& dir, int frames) {
+  synth::SynthOptions so;
+  so.scene = synth::SceneKind::kRoom;
+  so.frames = frames;
+  so.camera = {131.25, 131.25, 79.5, 59.5, 160, 120};
+  so.write_mesh = false;
+  so.out_dir = dir.path();
+  synth::GenerateSequence(so);
+  return dir.path();
+}
+
+PipelineOptions SuppliedOptions() {
+  PipelineOptions o;
+  o.pose_source = PoseSource::kSupplied;
+  o.integrator = "weighted";
+  o.grid.voxel_size_m = 0.04;
+  o.grid.truncation_m = 0.16;
+  return o;
+}
+
+TEST(Pipeline, SuppliedPosesGiveTheSequentialFusionExactly) {
+  test::TempDir dir;
+  const auto reader = OpenDataset(SmallRoom(dir, 12));
+  const PipelineOptions o = SuppliedOptions();
+  Pipeline system(o, *reader);
+  const PipelineResult r = system.Run();
+
+  // Reference: the same frames fused one after the other on this thread.
+  mapping::TsdfGrid reference(o.grid);
+  const auto integrator = mapping::MakeIntegrator(o.integrator, o.integrator_options);
+  const Trajectory poses = *reader->Poses();
+  for (std::size_t i = 0; i < reader->Size(); ++i) {
+    const Frame f = reader->Read(i);
+    integrator->Integrate(f.depth, reader->Info().camera, poses[i].T_w_c, &reference);
+  }
+  EXPECT_EQ(r.counters.frames_read, 12u);
+  EXPECT_EQ(r.counters.frames_fused_primary, 12u);
+  EXPECT_EQ(r.counters.frames_in_final_grid, 12u);
+  EXPECT_EQ(r.counters.refreshes, 0u);
+  EXPECT_FALSE(r.interrupted);
+  ASSERT_GT(reference.ActiveVoxelCount(), 1000u);
+  EXPECT_EQ(r.grid->ActiveVoxelCount(), reference.ActiveVoxelCount());
+  const Mesh a = mapping::ExtractMesh(*r.grid), b = mapping::ExtractMesh(reference);
+  ASSERT_EQ(a.vertices.size(), b.vertices.size());
+  double max_difference = 0.0;
+  for (std::size_t i = 0; i < a.vertices.size(); ++i) {
+    max_difference =
+        std::max(max_difference, static_cast<double>((a.vertices[i] - b.vertices[i]).norm()));
+  }
+  EXPECT_EQ(max_difference, 0.0);
+  // The trajectory is the supplied one, frame by frame.
+  ASSERT_EQ(r.trajectory.size(), 12u);
+  for (std::size_t i = 0; i < 12; ++i) {
+    EXPECT_LT((r.trajectory[i].T_w_c.matrix() - poses[i].T_w_c.matrix()).norm(), 1e-12);
+  }
+}
+
+// Wraps a reader: frame `bad_frame` fails with `kind` ("input": InputError, else runtime_error).
+class FaultyReader : public DatasetReader {
+ public:
+  FaultyReader(std::unique_ptr<DatasetReader> inner, std::size_t bad_frame, std::string kind)
+      : inner_(std::move(inner)), bad_(bad_frame), kind_(std::move(kind)) {}
+  const DatasetInfo& Info() const override { return inner_->Info(); }
+  Frame Read(std::size_t i) const override {
+    if (i == bad_) {
+      if (kind_ == "input") throw InputError("frame.png", "truncated PNG (injected)");
+      throw std::runtime_error("disk on fire (injected)");
+    }
+    return inner_->Read(i);
+  }
+  std::optional<Trajectory> Poses() const override { return inner_->Poses(); }
+
+ private:
+  std::unique_ptr<DatasetReader> inner_;
+  std::size_t bad_;
+  std::string kind_;
+};
+
+TEST(Pipeline, AFrameThatFailsToDecodeIsSkippedAndCounted) {
+  test::TempDir dir;
+  FaultyReader reader(OpenDataset(SmallRoom(dir, 8)), 3, "input");
+  Pipeline system(SuppliedOptions(), reader);
+  const PipelineResult r = system.Run();
+  EXPECT_EQ(r.counters.frames_read, 8u);
+  EXPECT_EQ(r.counters.frames_skipped, 1u);
+  EXPECT_EQ(r.counters.frames_fused_primary, 7u);
+  EXPECT_EQ(r.trajectory.size(), 7u);
+}
+
+TEST(Pipeline, AnErrorInAThreadStopsTheOthersAndIsRethrown) {
+  test::TempDir dir;
+  FaultyReader reader(OpenDataset(SmallRoom(dir, 8)), 4, "runtime");
+  Pipeline system(SuppliedOptions(), reader);
+  EXPECT_THROW(system.Run(), std::runtime_error);
+}
+
+TEST(Pipeline, StopFlagEndsTheRunWithTheFramesReadSoFar) {
+  test::TempDir dir;
+  const auto reader = OpenDataset(SmallRoom(dir, 40));
+  PipelineOptions o = SuppliedOptions();
+  o.queue_capacity = 1;
+  Pipeline system(o, *reader);
+  std::atomic<bool> stop{false};
+  // Stop as soon as the progress callback sees 5 frames read.
+  const PipelineResult r = system.Run(
+      &stop, [&](const PipelineProgress& p) { stop = stop || p.frames_read >= 5; }, 0.001);
+  if (!r.interrupted) GTEST_SKIP() << "the machine read all 40 frames before the first report";
+  EXPECT_LT(r.counters.frames_read, 40u);
+  EXPECT_EQ(r.counters.frames_fused_primary, r.counters.frames_read);
+  EXPECT_EQ(r.trajectory.size(), r.counters.frames_read);
+}
+
+TEST(Pipeline, SuppliedPosesWithoutPosesIsBadInput) {
+  test::TempDir dir;
+  synth::SynthOptions so;
+  so.scene = synth::SceneKind::kStreet;
+  so.frames = 3;
+  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
+  so.format = synth::OutputFormat::kKitti;
+  so.write_mesh = false;
+  so.out_dir = dir.path();
+  synth::GenerateSequence(so);
+  std::filesystem::remove(dir / "poses.txt");
+  const auto reader = OpenDataset(dir.path());
+  const std::string e = test::InputErrorMessage([&] { Pipeline(SuppliedOptions(), *reader); });
+  EXPECT_NE(e.find("pose_source"), std::string::npos) << e;
+}
+
+// Stereo VO on a synthetic street with BA and forced refreshes: every keyframe ends in the final
+// grid, the trajectory is at least as good as odometry alone, and the map lies on the street.
+TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
+  test::TempDir dir;
+  synth::SynthOptions so;
+  so.scene = synth::SceneKind::kStreet;
+  so.trajectory = "walk";
+  so.frames = 45;  // the street ends with the path: 15 frames more than used
+  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
+  so.format = synth::OutputFormat::kKitti;
+  so.image_noise_sigma = 2.0;
+  so.out_dir = dir.path();
+  synth::GenerateSequence(so);
+  const auto reader = OpenDataset(dir.path());
+
+  PipelineOptions o;
+  o.pose_source = PoseSource::kVo;
+  o.integrator = "weighted";
+  o.grid.voxel_size_m = 0.2;
+  o.grid.truncation_m = 0.8;
+  o.integrator_options.min_depth_m = 2.0;
+  o.integrator_options.max_depth_m = 12.0;  // SGBM at 620 px: 1 px of disparity is 0.8 m at 12 m
+  o.dense_stereo.downscale = 1;
+  o.dense_stereo.max_disparity_px = 64;
+  o.max_frames = 30;
+  o.ba.local.local_window_keyframes = 5;
+  o.refresh.min_translation_m = 1e-4;  // refresh after every usable BA
+  o.refresh.min_rotation_deg = 1e-3;
+  o.keyframes.spill_dir = (dir / "spill");
+  Pipeline system(o, *reader);
+  const PipelineResult r = system.Run();
+  const PipelineCounters& c = r.counters;
+  RecordProperty("keyframes", std::to_string(c.keyframes));
+  RecordProperty("ba_runs", std::to_string(c.ba_runs));
+  RecordProperty("refreshes", std::to_string(c.refreshes));
+  EXPECT_EQ(c.frames_read, 30u);
+  EXPECT_EQ(c.frames_lost, 0u);
+  EXPECT_EQ(c.frames_fused_primary, 30u);
+  EXPECT_GE(c.keyframes, 3u);
+  EXPECT_GE(c.ba_runs, c.keyframes - 1);  // local BAs (some may be merged) + the global one
+  EXPECT_GE(c.global_ba_runs, 1u);
+  EXPECT_GE(c.refreshes, 1u);
+  // No keyframe is lost through the snapshots, replays and swaps.
+  EXPECT_EQ(c.keyframes_in_final_grid, c.keyframes);
+  EXPECT_LE(c.frames_in_final_grid, c.frames_fused_primary);
+  EXPECT_GE(c.frames_in_final_grid, c.keyframes);
+
+  Trajectory gt;
+  const Trajectory all = *reader->Poses();
+  for (std::size_t i = 0; i < 30; ++i) gt.Add(all[i].t_ns, all[i].T_w_c);
+  const auto errors = [&](const Trajectory& est) {
+    return eval::EvaluateTrajectory(eval::AssociateByIndex(gt, est, false), eval::Alignment::kSe3);
+  };
+  const eval::TrajectoryErrors final_errors = errors(r.trajectory);
+  const eval::TrajectoryErrors vo_errors = errors(r.trajectory_vo);
+  RecordProperty("ate_final_m", std::to_string(final_errors.ate_rmse_m));
+  RecordProperty("ate_vo_m", std::to_string(vo_errors.ate_rmse_m));
+  EXPECT_LT(final_errors.ate_rmse_m, 0.25);
+  EXPECT_LT(final_errors.ate_rmse_m, 1.1 * vo_errors.ate_rmse_m + 0.01);
+
+  // The final (refreshed) map against the street's ground-truth mesh, in the GT frame: the first
+  // camera is the world of both (identity at frame 0).
+  const Mesh mesh = mapping::ExtractMesh(*r.grid);
+  ASSERT_GT(mesh.vertices.size(), 1000u);
+  const Mesh gt_mesh = ReadPly(dir / "gt_mesh.ply");
+  Mesh moved = mesh;
+  const Pose T_gt_est = all[0].T_w_c;
+  for (auto& v : moved.vertices) v = (T_gt_est * v.cast<double>()).cast<float>();
+  const eval::SurfaceEvalResult sr = eval::EvaluateSurface(gt_mesh, moved, {});
+  RecordProperty("accuracy_mean_m", std::to_string(sr.accuracy.mean_m));
+  // 0.2 m voxels, SGBM depth: measured 0.045 m mean (0.043 m when the same run fuses every frame
+  // with the ground-truth poses, 0.047 m with VO and no BA/refresh).
+  EXPECT_LT(sr.accuracy.mean_m, 0.08);
+}
+
+}  // namespace
+}  // namespace dg::pipeline
