@@ -14,6 +14,8 @@ constexpr int kExitOk = 0;
 constexpr int kExitFailure = 1;         ///< runtime failure (e.g. an output could not be written)
 constexpr int kExitBadInput = 2;        ///< bad flags, config or input data
 constexpr int kExitNotImplemented = 3;  ///< subcommand exists in the CLI but is not built yet
+constexpr int kExitInterrupted = 130;   ///< `run` stopped by SIGINT; outputs were written
+constexpr int kExitTerminated = 143;    ///< `run` stopped by SIGTERM; outputs were written
 
 struct InfoArgs {
   std::string data_path;
@@ -204,5 +206,22 @@ struct TrackArgs {
 
 void AddTrackCommand(CLI::App* app, TrackArgs* args);
 int RunTrack(const TrackArgs& args);
+
+// `dualgrid run` (app/run_command.cc): the whole system.
+struct RunArgs {
+  CLI::App* command = nullptr;  ///< set by AddRunCommand
+  std::string data;
+  std::string out;
+  std::string config;
+  std::vector<std::string> sets;
+  std::string format;
+  std::string camera_preset;
+  bool eval = false;        ///< evaluate against the dataset's ground truth at the end
+  bool no_preview = false;  ///< skip preview.png / trajectory.png
+  bool print_config = false;
+};
+
+void AddRunCommand(CLI::App* app, RunArgs* args);
+int RunRun(const RunArgs& args);
 
 }  // namespace dg::cli

@@ -13,24 +13,6 @@
 #include "app/commands.h"
 #include "core/error.h"
 
-namespace {
-
-using dg::cli::kExitNotImplemented;
-
-// A subcommand of a later issue: it exists so that `--help` shows the whole CLI, and says plainly
-// that it is not built yet.
-struct Stub {
-  const char* name;
-  const char* description;
-  const char* issue;
-};
-
-constexpr Stub kStubs[] = {
-    {"run", "Run the whole system: tracking, fusion, bundle adjustment, refresh", "issue 7"},
-};
-
-}  // namespace
-
 int main(int argc, char** argv) {
   CLI::App app{"dualgrid: regularised TSDF mapping with drift correction by re-fusion"};
   app.require_subcommand(1);
@@ -66,13 +48,8 @@ int main(int argc, char** argv) {
   dg::cli::TrackArgs track_args;
   dg::cli::AddTrackCommand(&app, &track_args);
 
-  std::vector<std::pair<CLI::App*, const Stub*>> stubs;
-  for (const Stub& stub : kStubs) {
-    CLI::App* sub = app.add_subcommand(
-        stub.name, std::string(stub.description) + " [not implemented yet: " + stub.issue + "]");
-    sub->allow_extras();
-    stubs.emplace_back(sub, &stub);
-  }
+  dg::cli::RunArgs run_args;
+  dg::cli::AddRunCommand(&app, &run_args);
 
   try {
     app.parse(argc, argv);
@@ -86,6 +63,7 @@ int main(int argc, char** argv) {
     if (fuse_args.command->parsed()) return dg::cli::RunFuse(fuse_args);
     if (experiment_args.command->parsed()) return dg::cli::RunExperiment(experiment_args);
     if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
+    if (run_args.command->parsed()) return dg::cli::RunRun(run_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_filters_args.command->parsed()) return dg::cli::RunBenchFilters(bench_filters_args);
     if (bench_tracking_args.command->parsed())
@@ -95,12 +73,6 @@ int main(int argc, char** argv) {
         std::any_of(bench_args.stubs.begin(), bench_args.stubs.end(),
                     [](CLI::App* s) { return s->parsed(); })) {
       return dg::cli::RunBench(bench_args);
-    }
-    for (const auto& [sub, stub] : stubs) {
-      if (sub->parsed()) {
-        std::fprintf(stderr, "dualgrid %s: not implemented yet (%s)\n", stub->name, stub->issue);
-        return kExitNotImplemented;
-      }
     }
   } catch (const dg::InputError& e) {
     std::fprintf(stderr, "error: %s\n", e.what());

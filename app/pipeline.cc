@@ -39,6 +39,18 @@ void BaThreadOptions::Check() const {
   global.Check();
 }
 
+void LoopOptions::Check() const {
+  if (!enabled) return;
+  if (vocabulary_path.empty()) {
+    throw InputError(ErrorContext{"", 0, "loop.vocabulary"}, "required when loop.enabled");
+  }
+  if (!(sequential_sigma_rad > 0.0) || !(sequential_sigma_m > 0.0)) {
+    throw InputError(ErrorContext{"", 0, "loop.sequential_sigma_m"}, "sigmas must be > 0");
+  }
+  detector.Check();
+  pose_graph.Check();
+}
+
 void RefreshOptions::Check() const {
   if (!(min_translation_m > 0.0)) {
     throw InputError(ErrorContext{"", 0, "refresh.min_translation_m"}, "must be > 0");
@@ -89,6 +101,7 @@ struct TrackedFrame {
 };
 
 struct BaRequest {
+  KeyframeId keyframe;  ///< the new keyframe (invalid for the final request)
   std::vector<std::pair<LandmarkId, Eigen::Vector3d>> new_landmarks;  ///< map frame
   bool final = false;
 };
@@ -143,6 +156,7 @@ struct Pipeline::State {
   std::size_t total = 0;
   bool use_store = false;  ///< VO with BA: keyframes go to the store
   std::unique_ptr<KeyframeStore> store;
+  std::shared_ptr<const tracking::Vocabulary> vocabulary;  ///< loop closure
 
   BoundedQueue<LoadedFrame> loaded;
   BoundedQueue<TrackedFrame> tracked;
@@ -223,9 +237,15 @@ Pipeline::Pipeline(const PipelineOptions& options, const DatasetReader& reader)
   }
   if (!options_.ba.enabled) options_.refresh.enabled = false;
   s.use_store = options_.pose_source == PoseSource::kVo && options_.ba.enabled;
+  if (!s.use_store) options_.loop.enabled = false;
   if (s.use_store) {
     options_.keyframes.Check();
+    options_.loop.Check();
     s.store = std::make_unique<KeyframeStore>(options_.keyframes);
+    if (options_.loop.enabled) {
+      s.vocabulary = std::make_shared<const tracking::Vocabulary>(
+          tracking::Vocabulary::Load(options_.loop.vocabulary_path));
+    }
   }
 }
 
@@ -408,7 +428,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       times.Add("swap_stall", MsSince(t0));
       trim_replay();
       Log().debug("run: refresh swapped in ({} keyframes, {} frames replayed, {:.0f} ms stall)",
-                 keyframes_in_grid, replayed, MsSince(t0));
+                  keyframes_in_grid, replayed, MsSince(t0));
     };
 
     while (std::optional<TrackedFrame> item = s.tracked.Pop()) {
@@ -448,6 +468,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           }
           // Depth (after the filters, below) and colour are added with the images.
           BaRequest request;
+          request.keyframe = kf.id;
           const Pose T_w_o = T_w_new * t.T_o_c.inverse();
           for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
             request.new_landmarks.emplace_back(l.id, T_w_o * l.p_w);
@@ -496,7 +517,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
 
     // End of the data: final BA, final refresh, swap (DESIGN.md step 8).
     if (s.use_store) {
-      s.ba_requests.Push(BaRequest{{}, true});
+      s.ba_requests.Push(BaRequest{KeyframeId(), {}, true});
       s.ba_requests.Close();
       std::unique_lock<std::mutex> lock(s.slot_mutex);
       s.slot_cv.wait(lock, [&] { return s.ba_done || s.failed; });
@@ -533,11 +554,113 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     camera.baseline_m = s.rig ? s.rig->baseline_m : o.tracker.rgbd_virtual_baseline_m;
     std::size_t since_global = 0;
     PipelineCounters& c = s.ba_counters;
+    std::optional<tracking::LoopDetector> detector;
+    if (o.loop.enabled) detector.emplace(o.loop.detector, s.vocabulary, camera);
+    tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
+    const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
+
+    // An accepted loop: the query keyframe observes the match keyframe's landmarks (the
+    // verification's inlier pairs), a pose graph moves every keyframe, landmarks follow the
+    // keyframe that first observed them; the global BA that follows refines it all.
+    auto close_loop = [&](const tracking::LoopCandidate& lc) {
+      const auto t0 = Clock::now();
+      // Observations of the query keyframe (and of the others) from the store, once.
+      for (const auto& [id, pose] : s.store->Poses()) {
+        if (observations.count(id.value())) continue;
+        std::vector<optimization::BaObservation>& obs = observations[id.value()];
+        obs = s.store->Info(id).observations;
+        for (const auto& ob : obs) observers[ob.landmark.value()].push_back(id.value());
+      }
+      const KeyframeInfo match = s.store->Info(lc.match);
+      std::vector<optimization::BaObservation>& query_obs = observations[lc.query.value()];
+      int added = 0;
+      for (const auto& [qi, mi] : lc.matches) {
+        const auto q = static_cast<std::size_t>(qi), m = static_cast<std::size_t>(mi);
+        if (m >= match.features.landmarks.size() || q >= loop_features.keypoints.size()) continue;
+        const LandmarkId l = match.features.landmarks[m];
+        if (!l.valid() || !landmarks.count(l.value())) continue;
+        optimization::BaObservation ob;
+        ob.keyframe = lc.query;
+        ob.landmark = l;
+        ob.u = loop_features.keypoints[q].pt.x;
+        ob.v = loop_features.keypoints[q].pt.y;
+        const Eigen::Vector3d& p_c = loop_features.points_c[q];
+        ob.u_right = std::isfinite(p_c.z()) && p_c.z() > 0.0
+                         ? ob.u - camera.fx * camera.baseline_m / p_c.z()
+                         : NAN;
+        ob.sigma_px = o.tracker.sigma_px *
+                      std::pow(o.tracker.features.pyramid_scale, loop_features.keypoints[q].octave);
+        query_obs.push_back(ob);
+        observers[l.value()].push_back(lc.query.value());
+        ++added;
+      }
+      // Pose graph over every keyframe: sequential edges from the current poses, the loop edge.
+      const std::vector<std::pair<KeyframeId, Pose>> before = s.store->Poses();
+      optimization::PoseGraphProblem graph;
+      for (std::size_t k = 0; k < before.size(); ++k) {
+        graph.nodes.push_back({before[k].first, before[k].second, k == 0});
+      }
+      Matrix6d sequential = Matrix6d::Zero();
+      sequential.diagonal() << Eigen::Vector3d::Constant(1.0 /
+                                                         std::pow(o.loop.sequential_sigma_rad, 2)),
+          Eigen::Vector3d::Constant(1.0 / std::pow(o.loop.sequential_sigma_m, 2));
+      for (std::size_t k = 1; k < before.size(); ++k) {
+        graph.edges.push_back({before[k - 1].first, before[k].first,
+                               before[k - 1].second.inverse() * before[k].second, sequential});
+      }
+      Matrix6d loop_information = sequential;
+      if (lc.covariance_ok) {
+        const Eigen::LDLT<Matrix6d> ldlt(lc.covariance);
+        if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
+          loop_information = ldlt.solve(Matrix6d::Identity());
+          loop_information = 0.5 * (loop_information + loop_information.transpose());
+        }
+      }
+      graph.edges.push_back({lc.match, lc.query, lc.T_match_query, loop_information});
+      const optimization::PoseGraphSummary summary = pose_graph.Solve(&graph);
+      s.ba_times.Add("pose_graph", MsSince(t0));
+      if (!summary.usable) {
+        Log().warn("run: loop {} -> {} accepted, but the pose graph failed", lc.query.value(),
+                   lc.match.value());
+        return;
+      }
+      std::unordered_map<std::int64_t, Pose> correction;  // T_new * T_old^-1 per keyframe
+      std::vector<std::pair<KeyframeId, Pose>> moved;
+      for (std::size_t k = 0; k < before.size(); ++k) {
+        correction[before[k].first.value()] = graph.nodes[k].T_w_c * before[k].second.inverse();
+        moved.emplace_back(before[k].first, graph.nodes[k].T_w_c);
+      }
+      for (auto& [id, p] : landmarks) {
+        const auto it = observers.find(id);
+        if (it == observers.end() || it->second.empty()) continue;
+        const auto cit = correction.find(it->second.front());
+        if (cit != correction.end()) p = cit->second * p;
+      }
+      s.store->SetPoses(moved);
+      ++c.loops_accepted;
+      Log().info(
+          "run: loop closed: keyframe {} -> {} ({} inliers, {} landmark observations "
+          "added), pose graph moved the newest keyframe {:.2f} m",
+          lc.query.value(), lc.match.value(), lc.inliers, added,
+          (moved.back().second.translation() - before.back().second.translation()).norm());
+    };
     while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
       bool final = request->final;
       std::size_t new_keyframes = final ? 0 : 1;
+      std::optional<tracking::LoopCandidate> loop;
       auto absorb = [&](const BaRequest& r) {
         for (const auto& [id, p] : r.new_landmarks) landmarks[id.value()] = p;
+        if (detector && r.keyframe.valid()) {
+          const auto t0 = Clock::now();
+          KeyframeInfo info = s.store->Info(r.keyframe);
+          std::optional<tracking::LoopCandidate> found =
+              detector->Process(r.keyframe, info.features);
+          s.ba_times.Add("loop_detection", MsSince(t0));
+          if (found) {
+            loop = std::move(found);
+            loop_features = std::move(info.features);
+          }
+        }
       };
       absorb(*request);
       while (std::optional<BaRequest> more = s.ba_requests.TryPop()) {
@@ -547,10 +670,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       s.ba_abort = false;
       since_global += new_keyframes;
+      if (loop) close_loop(*loop);
       const bool do_global =
-          final ? o.ba.global_at_end
-                : (o.ba.global_every_keyframes > 0 &&
-                   since_global >= static_cast<std::size_t>(o.ba.global_every_keyframes));
+          loop.has_value() ||
+          (final ? o.ba.global_at_end
+                 : (o.ba.global_every_keyframes > 0 &&
+                    since_global >= static_cast<std::size_t>(o.ba.global_every_keyframes)));
       if (final && !do_global) break;
       const int window = do_global ? 0 : o.ba.local.local_window_keyframes;
 
@@ -616,6 +741,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
     }
     s.landmarks = landmarks.size();
+    if (detector) c.loops_rejected = static_cast<std::size_t>(detector->stats().rejected);
     std::lock_guard<std::mutex> lock(s.slot_mutex);
     s.ba_done = true;
     s.slot_cv.notify_all();
@@ -756,6 +882,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   c.ba_usable = s.ba_counters.ba_usable;
   c.ba_aborted = s.ba_counters.ba_aborted;
   c.global_ba_runs = s.ba_counters.global_ba_runs;
+  c.loops_accepted = s.ba_counters.loops_accepted;
+  c.loops_rejected = s.ba_counters.loops_rejected;
   r.times.Merge(s.loader_times);
   r.times.Merge(s.tracking_times);
   r.times.Merge(s.mapping_times);

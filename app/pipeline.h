@@ -38,7 +38,9 @@
 #include "mapping/integrator.h"
 #include "mapping/tsdf_grid.h"
 #include "optimization/bundle_adjustment.h"
+#include "optimization/pose_graph.h"
 #include "tracking/dense_stereo.h"
+#include "tracking/loop_detector.h"
 #include "tracking/tracker.h"
 
 namespace dg::pipeline {
@@ -57,6 +59,22 @@ struct BaThreadOptions {
   /// A global BA after the last frame, before the final refresh.
   bool global_at_end = true;
   optimization::BaOptions global;
+  void Check() const;
+};
+
+/// Loop closure in the BA thread: place recognition + geometric verification of each new
+/// keyframe (tracking/loop_detector.h); an accepted loop adds the matched landmarks'
+/// observations to the query keyframe, then a pose graph (sequential edges from the current
+/// poses + the loop edge) moves every keyframe and landmark, and a global BA follows.
+struct LoopOptions {
+  bool enabled = false;         ///< off by default: it needs a vocabulary file
+  std::string vocabulary_path;  ///< binary vocabulary (tracking/place_recognition.h); required
+  tracking::LoopDetectorOptions detector;
+  /// Sigmas of the sequential pose-graph edges (rotation rad, translation m); the loop edge
+  /// takes the verification's covariance (or these when it has none).
+  double sequential_sigma_rad = 0.002;
+  double sequential_sigma_m = 0.02;
+  optimization::PoseGraphOptions pose_graph;
   void Check() const;
 };
 
@@ -90,6 +108,7 @@ struct PipelineOptions {
   /// Dense depth from stereo pairs (datasets without depth images).
   tracking::DenseStereoOptions dense_stereo;
   BaThreadOptions ba;
+  LoopOptions loop;
   RefreshOptions refresh;
   KeyframeStoreOptions keyframes;
   SuppliedKeyframeOptions supplied_keyframes;

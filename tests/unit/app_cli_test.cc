@@ -32,13 +32,10 @@ TEST(Cli, HelpListsEverySubcommand) {
   }
 }
 
-TEST(Cli, StubsSayNotImplementedAndFail) {
-  for (const char* sub : {"run"}) {
-    std::string out;
-    EXPECT_EQ(RunDualgrid(std::string(sub) + " --whatever 1", &out), 3) << sub;
-    EXPECT_THAT(out, HasSubstr("not implemented")) << sub;
-    EXPECT_EQ(CountLines(out), 1) << out;
-  }
+TEST(Cli, UnknownFlagOfASubcommandIsBadInput) {
+  std::string out;
+  EXPECT_EQ(RunDualgrid("run --whatever 1", &out), 2);
+  EXPECT_THAT(out, HasSubstr("--whatever"));
 }
 
 TEST(Cli, MissingRequiredFlagIsBadInput) {

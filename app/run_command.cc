@@ -1,0 +1,416 @@
+// `dualgrid run`: the whole system (issues 6 and 7, docs/pipeline.md). Tracking (VO or supplied
+// poses), fusion into the primary grid, BA and refresh in the background (app/pipeline.h); writes
+// mesh.ply, map.vdb, trajectory.{tum,kitti}.txt, report.json, preview.png, trajectory.png.
+
+#include <tbb/global_control.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "app/commands.h"
+#include "app/config.h"
+#include "app/mapping_setup.h"
+#include "app/pipeline.h"
+#include "app/plots.h"
+#include "app/tracker_config.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "eval/reports.h"
+#include "eval/surface_eval.h"
+#include "eval/trajectory_eval.h"
+#include "io/atomic_file.h"
+#include "io/dataset_reader.h"
+#include "io/json_io.h"
+#include "io/ply.h"
+#include "io/trajectory_io.h"
+#include "mapping/mesh_extraction.h"
+
+namespace dg::cli {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+std::atomic<int> g_signal{0};
+
+extern "C" void OnStopSignal(int signal) {
+  g_signal = signal;
+  g_stop = true;
+  std::signal(signal, SIG_DFL);  // a second Ctrl-C kills at once
+}
+
+nlohmann::json TimingJson(const TimingSummary& s) {
+  return {{"count", s.count},
+          {"mean", s.mean_ms},
+          {"p50", s.p50_ms},
+          {"p95", s.p95_ms},
+          {"p99", s.p99_ms}};
+}
+
+std::vector<ConfigKey> RunConfigSchema() {
+  using T = ConfigType;
+  std::vector<ConfigKey> schema = pipeline::MappingConfigSchema();
+  const std::vector<ConfigKey> run_keys = {
+      {"pose_source", T::kString, "vo",
+       "vo (visual odometry from stereo / RGB-D) | supplied (the dataset's poses)"},
+      {"threads", T::kInt, "0", "worker threads of the integrators (TBB); 0 = all cores"},
+      {"max_frames", T::kInt, "0", "stop after this many frames; 0 = all"},
+      {"queue_capacity", T::kInt, "4", "frames buffered between two pipeline threads"},
+      {"dense_stereo.max_disparity_px", T::kInt, "128", "SGBM disparity range, full-res pixels"},
+      {"dense_stereo.block_size_px", T::kInt, "5", "SGBM block edge (odd), pixels"},
+      {"dense_stereo.downscale", T::kInt, "2", "SGBM at full / downscale resolution"},
+      {"dense_stereo.uniqueness_ratio", T::kInt, "10", "SGBM uniqueness margin, percent"},
+      {"dense_stereo.lr_max_difference_px", T::kDouble, "1",
+       "left-right check tolerance, pixels (< 0 = off)"},
+      {"dense_stereo.speckle_window_px", T::kInt, "100", "speckle blob size removed, pixels"},
+      {"dense_stereo.speckle_range_px", T::kInt, "2", "speckle disparity variation, pixels"},
+      {"ba.enabled", T::kBool, "true", "bundle adjustment in the background (pose_source vo)"},
+      {"ba.local_window_keyframes", T::kInt, "10", "local BA: the newest N keyframes are free"},
+      {"ba.local_max_iterations", T::kInt, "10", "local BA: Ceres iterations"},
+      {"ba.global_every_keyframes", T::kInt, "0",
+       "a global BA every this many keyframes; 0 = only at the end"},
+      {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
+      {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
+      {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
+      {"loop.enabled", T::kBool, "true",
+       "loop closure: place recognition, verification, pose graph, global BA (pose_source vo)"},
+      {"loop.vocabulary", T::kString, "",
+       "ORB vocabulary file; empty = configs/vocabulary/orb_street.bin of the installation"},
+      {"loop.temporal_window_keyframes", T::kInt, "30",
+       "keyframes this close in id are never loop candidates"},
+      {"loop.min_score_ratio", T::kDouble, "0.3",
+       "a candidate needs this share of the best neighbour's BoW score"},
+      {"loop.min_inliers", T::kInt, "30", "verified loops need this many RANSAC inliers"},
+      {"loop.sequential_sigma_m", T::kDouble, "0.02",
+       "pose graph: sigma of the sequential edges, metres"},
+      {"loop.sequential_sigma_rad", T::kDouble, "0.002",
+       "pose graph: sigma of the sequential edges, radians"},
+      {"refresh.enabled", T::kBool, "true",
+       "re-fuse the keyframes with corrected poses into a secondary grid and swap it in"},
+      {"refresh.min_translation_m", T::kDouble, "0.05",
+       "refresh when a keyframe moved more than this since it was fused, metres"},
+      {"refresh.min_rotation_deg", T::kDouble, "0.5", "... or turned more than this, degrees"},
+      {"refresh.max_replay_frames", T::kInt, "400",
+       "frames kept for the replay into the secondary grid"},
+      {"refresh.at_end", T::kBool, "true", "a refresh after the final BA"},
+      {"keyframes.memory_budget_mb", T::kDouble, "1024",
+       "compressed keyframe images kept in memory, MB; beyond, spilled to OUT/keyframe_spill"},
+      {"keyframes.depth_quantum_m", T::kDouble, "0.001", "stored keyframe depth resolution, m"},
+      {"supplied_keyframes.every_frames", T::kInt, "10",
+       "pose_source supplied: a keyframe every N frames ..."},
+      {"supplied_keyframes.max_translation_m", T::kDouble, "0.3", "... or after this motion, m"},
+      {"supplied_keyframes.max_rotation_deg", T::kDouble, "15", "... or this rotation, deg"},
+  };
+  schema.insert(schema.end(), run_keys.begin(), run_keys.end());
+  const std::vector<ConfigKey> tracker = TrackerConfigSchema("tracker.");
+  schema.insert(schema.end(), tracker.begin(), tracker.end());
+  return schema;
+}
+
+int NonNegative(const Config& c, const std::string& key) {
+  const int v = c.GetInt(key);
+  if (v < 0) throw InputError(ErrorContext{"", 0, key}, "must be >= 0");
+  return v;
+}
+
+/// The depth of frame 0 (dataset depth or dense stereo), for the automatic truncation.
+cv::Mat FirstDepth(const DatasetReader& reader, const tracking::DenseStereoOptions& stereo) {
+  if (reader.Info().num_frames == 0) return {};
+  const Frame f = reader.Read(0);
+  if (f.HasDepth()) return f.depth;
+  if (f.IsStereo() && reader.Info().stereo) {
+    return tracking::DisparityToDepth(tracking::ComputeDisparity(f.gray, f.gray_right, stereo),
+                                      *reader.Info().stereo);
+  }
+  return {};
+}
+
+}  // namespace
+
+void AddRunCommand(CLI::App* app, RunArgs* args) {
+  CLI::App* sub = app->add_subcommand(
+      "run",
+      "Run the whole system: tracking, fusion, bundle adjustment, refresh (docs/pipeline.md)");
+  sub->add_option("--data", args->data, "Dataset folder or posed-depth manifest");
+  sub->add_option("--out", args->out, "Output folder");
+  sub->add_option("--config", args->config, "YAML config (configs/*.yaml, docs/configuration.md)");
+  sub->add_option("--set", args->sets, "Override a config key: key=value (repeatable)");
+  sub->add_option("--format", args->format, "Dataset layout (default: detect)");
+  sub->add_option("--camera-preset", args->camera_preset, "Intrinsics preset for TUM/ICL");
+  sub->add_flag("--eval", args->eval,
+                "Evaluate against the dataset's ground truth at the end (poses; gt_mesh.ply)");
+  sub->add_flag("--no-preview", args->no_preview, "Do not render preview.png / trajectory.png");
+  sub->add_flag("--print-config", args->print_config,
+                "Print every config key with its default and meaning (YAML), then exit");
+  args->command = sub;
+}
+
+int RunRun(const RunArgs& args) {
+  Config config(RunConfigSchema());
+  if (args.print_config) {
+    std::printf("%s", config.DescribeYaml().c_str());
+    return kExitOk;
+  }
+  if (args.data.empty()) throw InputError(ErrorContext{"--data", 0, ""}, "is required");
+  if (args.out.empty()) throw InputError(ErrorContext{"--out", 0, ""}, "is required");
+  if (!args.config.empty()) config.LoadFile(args.config);
+  for (const std::string& s : args.sets) config.Set(s);
+
+  pipeline::PipelineOptions o;
+  o.pose_source = pipeline::ParsePoseSource(config.GetString("pose_source"));
+  o.integrator = config.GetString("integrator");
+  o.integrator_options = pipeline::IntegratorOptionsFrom(config);
+  o.filters = pipeline::DepthFilterOptionsFrom(config);
+  o.tracker = TrackerOptionsFrom(config, "tracker.");
+  o.dense_stereo.max_disparity_px = config.GetInt("dense_stereo.max_disparity_px");
+  o.dense_stereo.block_size_px = config.GetInt("dense_stereo.block_size_px");
+  o.dense_stereo.downscale = config.GetInt("dense_stereo.downscale");
+  o.dense_stereo.uniqueness_ratio = config.GetInt("dense_stereo.uniqueness_ratio");
+  o.dense_stereo.lr_max_difference_px = config.GetDouble("dense_stereo.lr_max_difference_px");
+  o.dense_stereo.speckle_window_px = config.GetInt("dense_stereo.speckle_window_px");
+  o.dense_stereo.speckle_range_px = config.GetInt("dense_stereo.speckle_range_px");
+  o.ba.enabled = config.GetBool("ba.enabled");
+  o.ba.local.local_window_keyframes = config.GetInt("ba.local_window_keyframes");
+  o.ba.local.max_iterations = config.GetInt("ba.local_max_iterations");
+  o.ba.local.huber_delta = config.GetDouble("ba.huber_delta");
+  o.ba.global_every_keyframes = config.GetInt("ba.global_every_keyframes");
+  o.ba.global_at_end = config.GetBool("ba.global_at_end");
+  o.ba.global.local_window_keyframes = 0;
+  o.ba.global.max_iterations = config.GetInt("ba.global_max_iterations");
+  o.ba.global.huber_delta = config.GetDouble("ba.huber_delta");
+  o.loop.enabled = config.GetBool("loop.enabled");
+  o.loop.vocabulary_path = config.GetString("loop.vocabulary").empty()
+                               ? std::string(DG_CONFIGS_DIR) + "/vocabulary/orb_street.bin"
+                               : config.GetString("loop.vocabulary");
+  o.loop.detector.temporal_window_keyframes = config.GetInt("loop.temporal_window_keyframes");
+  o.loop.detector.min_score_ratio = config.GetDouble("loop.min_score_ratio");
+  o.loop.detector.min_inliers = config.GetInt("loop.min_inliers");
+  o.loop.sequential_sigma_m = config.GetDouble("loop.sequential_sigma_m");
+  o.loop.sequential_sigma_rad = config.GetDouble("loop.sequential_sigma_rad");
+  o.refresh.enabled = config.GetBool("refresh.enabled");
+  o.refresh.min_translation_m = config.GetDouble("refresh.min_translation_m");
+  o.refresh.min_rotation_deg = config.GetDouble("refresh.min_rotation_deg");
+  o.refresh.max_replay_frames = config.GetInt("refresh.max_replay_frames");
+  o.refresh.at_end = config.GetBool("refresh.at_end");
+  o.keyframes.memory_budget_mb = config.GetDouble("keyframes.memory_budget_mb");
+  o.keyframes.depth_quantum_m = config.GetDouble("keyframes.depth_quantum_m");
+  o.keyframes.spill_dir = args.out + "/keyframe_spill";
+  o.supplied_keyframes.every_frames = config.GetInt("supplied_keyframes.every_frames");
+  o.supplied_keyframes.max_translation_m = config.GetDouble("supplied_keyframes.max_translation_m");
+  o.supplied_keyframes.max_rotation_deg = config.GetDouble("supplied_keyframes.max_rotation_deg");
+  o.queue_capacity = static_cast<std::size_t>(std::max(1, config.GetInt("queue_capacity")));
+  o.max_frames = static_cast<std::size_t>(NonNegative(config, "max_frames"));
+  const int threads = NonNegative(config, "threads");
+
+  DatasetOptions dataset_options;
+  dataset_options.camera_preset = args.camera_preset;
+  std::optional<DatasetType> type;
+  if (!args.format.empty()) type = ParseDatasetType(args.format);
+  const auto reader = OpenDataset(args.data, dataset_options, type);
+  const DatasetInfo& info = reader->Info();
+
+  o.grid.voxel_size_m = config.GetDouble("voxel_size_m");
+  double first_frame_noise_m = -1.0;
+  o.grid.truncation_m =
+      pipeline::TruncationFrom(config, FirstDepth(*reader, o.dense_stereo), &first_frame_noise_m);
+  o.grid.use_color = config.GetBool("use_color") && (info.has_color || !info.has_depth);
+  EnsureDirectory(args.out);
+
+  std::optional<tbb::global_control> thread_limit;
+  if (threads > 0) {
+    thread_limit.emplace(tbb::global_control::max_allowed_parallelism,
+                         static_cast<std::size_t>(threads));
+  }
+  pipeline::Pipeline system(o, *reader);
+  g_stop = false;
+  g_signal = 0;
+  std::signal(SIGINT, OnStopSignal);
+  std::signal(SIGTERM, OnStopSignal);
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto last_log = start;
+  auto progress = [&](const pipeline::PipelineProgress& p) {
+    const auto now = std::chrono::steady_clock::now();
+    const double s = std::chrono::duration<double>(now - start).count();
+    const double fps = p.frames_read / std::max(s, 1e-9);
+    const double eta =
+        p.total > p.frames_read ? (p.total - p.frames_read) / std::max(fps, 1e-9) : 0.0;
+    const std::string state =
+        std::string(p.ba_running ? " BA" : "") + (p.refresh_running ? " refreshing" : "");
+    if (tty) {
+      std::fprintf(stderr,
+                   "\rrun: %zu/%zu frames  %.1f f/s  ETA %.0f s  %zu voxels  %.0f MB  %zu kf  "
+                   "%zu BA  %zu refreshes%s   ",
+                   p.frames_read, p.total, fps, eta, p.voxels, PeakRssMb(), p.keyframes, p.ba_runs,
+                   p.refreshes, state.c_str());
+    } else if (now - last_log > std::chrono::seconds(10)) {
+      last_log = now;
+      Log().info("run: {}/{} frames, {:.1f} frames/s, {} keyframes, {} BA, {} refreshes{}",
+                 p.frames_read, p.total, fps, p.keyframes, p.ba_runs, p.refreshes, state);
+    }
+  };
+  pipeline::PipelineResult result;
+  try {
+    result = system.Run(&g_stop, progress, tty ? 0.25 : 1.0);
+  } catch (...) {
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    throw;
+  }
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (tty) std::fprintf(stderr, "\n");
+
+  // Outputs, each written atomically (temporary file + rename).
+  StageTimes times = result.times;
+  mapping::MeshOptions mesh_options;
+  mesh_options.min_weight = config.GetDouble("mesh.min_weight");
+  Mesh mesh;
+  {
+    ScopedTimer t(&times, "mesh");
+    mesh = mapping::ExtractMesh(*result.grid, mesh_options);
+  }
+  WritePly(args.out + "/mesh.ply", mesh);
+  result.grid->Save(args.out + "/map.vdb");
+  WriteTrajectory(args.out + "/trajectory.tum.txt", result.trajectory, TrajectoryFormat::kTum);
+  WriteTrajectory(args.out + "/trajectory.kitti.txt", result.trajectory, TrajectoryFormat::kKitti);
+  WriteTrajectory(args.out + "/trajectory_vo.tum.txt", result.trajectory_vo,
+                  TrajectoryFormat::kTum);
+
+  const pipeline::PipelineCounters& c = result.counters;
+  nlohmann::json report;
+  report["dataset"] = {
+      {"path", info.path}, {"type", DatasetTypeName(info.type)}, {"frames", info.num_frames}};
+  report["mode"] = {{"pose_source", pipeline::PoseSourceName(o.pose_source)},
+                    {"sensor", info.stereo ? "stereo" : "rgbd"},
+                    {"ba", system.options().ba.enabled},
+                    {"loop", system.options().loop.enabled},
+                    {"refresh", system.options().refresh.enabled}};
+  report["frames_read"] = c.frames_read;
+  report["frames_skipped"] = c.frames_skipped;
+  report["frames_tracked"] = c.frames_tracked;
+  report["frames_lost"] = c.frames_lost;
+  report["frames_fused_primary"] = c.frames_fused_primary;
+  report["frames_replayed"] = c.frames_replayed;
+  report["frames_not_replayed"] = c.frames_not_replayed;
+  report["frames_in_final_grid"] = c.frames_in_final_grid;
+  report["keyframes"] = c.keyframes;
+  report["keyframes_in_final_grid"] = c.keyframes_in_final_grid;
+  report["ba_runs"] = c.ba_runs;
+  report["ba_usable"] = c.ba_usable;
+  report["ba_aborted"] = c.ba_aborted;
+  report["global_ba_runs"] = c.global_ba_runs;
+  report["loops_accepted"] = c.loops_accepted;
+  report["loops_rejected"] = c.loops_rejected;
+  report["refreshes"] = c.refreshes;
+  report["landmarks"] = result.landmarks;
+  report["interrupted"] = result.interrupted;
+  report["integrator"] = o.integrator;
+  report["integrator_parameters"] = mapping::DescribeOptions(o.integrator_options);
+  report["voxel_size_m"] = result.grid->voxel_size_m();
+  report["truncation_m"] = result.grid->truncation_m();
+  report["truncation_source"] = pipeline::TruncationSource(first_frame_noise_m);
+  report["voxels"] = result.grid->ActiveVoxelCount();
+  report["bytes_per_voxel"] = result.grid->BytesPerVoxel();
+  report["map_memory_mb"] = result.grid->MemoryBytes() / 1e6;
+  report["mesh"] = {{"vertices", mesh.vertices.size()}, {"triangles", mesh.faces.size()}};
+  report["keyframe_store"] = {{"keyframes", result.keyframe_stats.keyframes},
+                              {"in_memory", result.keyframe_stats.in_memory},
+                              {"spilled", result.keyframe_stats.spilled},
+                              {"memory_mb", result.keyframe_stats.memory_mb},
+                              {"spilled_mb", result.keyframe_stats.spilled_mb}};
+  report["peak_rss_mb"] = PeakRssMb();
+  report["wall_s"] = result.wall_s;
+  report["frames_per_s"] = result.wall_s > 0 ? c.frames_read / result.wall_s : 0.0;
+  nlohmann::json timing;
+  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "ba",
+                            "ba_global", "refresh", "replay", "swap_stall", "mesh"}) {
+    timing[stage] = TimingJson(times.Summary(stage));
+  }
+  report["timing_ms"] = timing;
+  report["config"] = config.Values();
+
+  std::string eval_line;
+  if (args.eval) {
+    const std::optional<Trajectory> gt_all = reader->Poses();
+    if (gt_all && o.pose_source == pipeline::PoseSource::kVo) {
+      Trajectory gt, est;
+      for (std::size_t i = 0; i < result.trajectory.size(); ++i) {
+        const auto f = static_cast<std::size_t>(result.trajectory_frames[i].value());
+        if (f >= gt_all->size()) continue;
+        gt.Add((*gt_all)[f].t_ns, (*gt_all)[f].T_w_c);
+        est.Add(result.trajectory[i].t_ns, result.trajectory[i].T_w_c);
+      }
+      const eval::AssociatedPoses pairs = eval::AssociateByIndex(gt, est, false);
+      const eval::TrajectoryErrors e = eval::EvaluateTrajectory(pairs, eval::Alignment::kSe3);
+      Trajectory est_vo;
+      for (std::size_t i = 0; i < result.trajectory_vo.size(); ++i) {
+        if (static_cast<std::size_t>(result.trajectory_frames[i].value()) < gt_all->size()) {
+          est_vo.Add(result.trajectory_vo[i].t_ns, result.trajectory_vo[i].T_w_c);
+        }
+      }
+      const eval::TrajectoryErrors e_vo = eval::EvaluateTrajectory(
+          eval::AssociateByIndex(gt, est_vo, false), eval::Alignment::kSe3);
+      eval::WriteTrajectoryReport(args.out + "/eval_traj", e, pairs, eval::Alignment::kSe3);
+      report["eval"]["ate_rmse_m"] = e.ate_rmse_m;
+      report["eval"]["ate_rmse_m_vo"] = e_vo.ate_rmse_m;
+      report["eval"]["rpe_trans_per_m"] = e.rpe_trans_per_m;
+      report["eval"]["rpe_rot_deg"] = e.rpe_rot_deg;
+      if (e.t_rel_pct) report["eval"]["t_rel_pct"] = *e.t_rel_pct;
+      if (e.r_rel_deg_per_100m) report["eval"]["r_rel_deg_per_100m"] = *e.r_rel_deg_per_100m;
+      char line[160];
+      std::snprintf(line, sizeof line, "ATE %.3f m (VO only %.3f m), RPE %.2f %%", e.ate_rmse_m,
+                    e_vo.ate_rmse_m, 100.0 * e.rpe_trans_per_m);
+      eval_line += line;
+    }
+    const std::string gt_mesh_path =
+        (std::filesystem::path(info.path).parent_path() / "gt_mesh.ply").string();
+    const std::string gt_mesh_here = info.path + "/gt_mesh.ply";
+    const std::string gt_path = std::filesystem::exists(gt_mesh_here) ? gt_mesh_here : gt_mesh_path;
+    if (std::filesystem::exists(gt_path) && !mesh.vertices.empty()) {
+      const Mesh gt_mesh = ReadPly(gt_path);
+      eval::SurfaceEvalOptions so;
+      const eval::SurfaceEvalResult sr = eval::EvaluateSurface(gt_mesh, mesh, so);
+      report["eval"]["surface"] = {{"gt_mesh", gt_path},
+                                   {"accuracy_mean_m", sr.accuracy.mean_m},
+                                   {"accuracy_p90_m", sr.accuracy.p90_m},
+                                   {"completeness_mean_m", sr.completeness.mean_m}};
+      char line[160];
+      std::snprintf(line, sizeof line, "%ssurface accuracy mean %.1f mm, p90 %.1f mm",
+                    eval_line.empty() ? "" : "; ", 1e3 * sr.accuracy.mean_m,
+                    1e3 * sr.accuracy.p90_m);
+      eval_line += line;
+    }
+    if (eval_line.empty()) eval_line = "no ground truth (poses or gt_mesh.ply) to compare with";
+  }
+  WriteJson(args.out + "/report.json", report);
+  if (!args.no_preview && !mesh.faces.empty()) RunPreviewScripts(args.out);
+
+  std::printf(
+      "run: %zu frames read, %zu fused, %zu lost, %zu keyframes, %zu BA runs, %zu refreshes, "
+      "%.1f frames/s\n",
+      c.frames_read, c.frames_fused_primary, c.frames_lost, c.keyframes, c.ba_runs, c.refreshes,
+      result.wall_s > 0 ? c.frames_read / result.wall_s : 0.0);
+  std::printf(
+      "run: final grid holds %zu frames (%zu keyframes, %zu replayed), %zu voxels, "
+      "%zu triangles, peak RSS %.0f MB\n",
+      c.frames_in_final_grid, c.keyframes_in_final_grid, c.frames_replayed,
+      result.grid->ActiveVoxelCount(), mesh.faces.size(), PeakRssMb());
+  if (!eval_line.empty()) std::printf("run: eval: %s\n", eval_line.c_str());
+  std::printf(
+      "run: written %s/mesh.ply, map.vdb, trajectory.tum.txt, trajectory.kitti.txt, "
+      "report.json\n",
+      args.out.c_str());
+  if (result.interrupted) {
+    const int sig = g_signal.load();
+    std::fprintf(stderr, "run: interrupted by %s; outputs cover the frames read so far\n",
+                 sig == SIGTERM ? "SIGTERM" : "SIGINT");
+    return sig == SIGTERM ? kExitTerminated : kExitInterrupted;
+  }
+  return c.frames_fused_primary == 0 ? kExitFailure : kExitOk;
+}
+
+}  // namespace dg::cli

@@ -1,0 +1,21 @@
+# dualgrid run on KITTI odometry stereo (image_0 / image_1, calib.txt, optional poses.txt).
+#   dualgrid run --config configs/kitti_stereo.yaml --data DIR --out OUT [--eval]
+# Stereo VO -> dense SGBM depth at half resolution -> RFusion into the primary grid; local BA per
+# keyframe, a global BA at the end, refresh (re-fusion of the keyframes with corrected poses).
+# Every key: dualgrid run --print-config; docs/configuration.md.
+pose_source: vo
+integrator: rfusion
+voxel_size_m: 0.2
+truncation_m: 0          # 0 = max(4 voxels, 6 x the first frame's depth noise)
+min_depth_m: 2
+max_depth_m: 30
+use_color: true          # KITTI grey images become grey vertex colours
+dense_stereo:
+  downscale: 2
+  max_disparity_px: 128
+ba:
+  enabled: true
+  local_window_keyframes: 10
+refresh:
+  enabled: true
+  min_translation_m: 0.2

@@ -1,0 +1,179 @@
+// `dualgrid run` end to end through the CLI: a synthetic room with supplied poses (outputs,
+// report counters, surface accuracy against the GT mesh), SIGINT / SIGTERM (outputs written,
+// exit 130 / 143), and one-line errors for bad configs.
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "io/ply.h"
+#include "tests/support/test_support.h"
+
+namespace dg::test {
+namespace {
+
+using ::testing::HasSubstr;
+
+nlohmann::json Json(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+std::string Dualgrid() { return BinaryPath("dualgrid"); }
+
+std::string ConfigPath(const std::string& name) {
+  const std::string here = __FILE__;  // .../tests/unit/app_run_cli_test.cc
+  return here.substr(0, here.rfind("/tests/unit/")) + "/configs/" + name;
+}
+
+std::size_t Lines(const std::string& path) {
+  std::ifstream in(path);
+  std::size_t n = 0;
+  for (std::string line; std::getline(in, line);) n += !line.empty() && line[0] != '#';
+  return n;
+}
+
+class RunCli : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new TempDir();
+    std::string out;
+    ASSERT_EQ(
+        RunCommand(Dualgrid() + " synth --scene room --frames 20 --out " + *dir_ / "room", &out), 0)
+        << out;
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static TempDir* dir_;
+};
+TempDir* RunCli::dir_ = nullptr;
+
+TEST_F(RunCli, SyntheticRoomWithSuppliedPosesEndToEnd) {
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " run --config " + ConfigPath("synthetic_room.yaml") +
+                           " --data " + *dir_ / "room" + " --out " + *dir_ / "run" +
+                           " --set voxel_size_m=0.03 --eval --no-preview",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json r = Json(*dir_ / "run/report.json");
+  EXPECT_EQ(r["mode"]["pose_source"], "supplied");
+  EXPECT_EQ(r["frames_read"], 20);
+  EXPECT_EQ(r["frames_fused_primary"], 20);
+  EXPECT_EQ(r["frames_in_final_grid"], 20);
+  EXPECT_EQ(r["frames_lost"], 0);
+  for (const char* key : {"frames_replayed", "keyframes", "ba_runs", "loops_accepted",
+                          "loops_rejected", "refreshes", "peak_rss_mb", "voxels"}) {
+    EXPECT_TRUE(r.contains(key)) << key;
+  }
+  for (const char* stage : {"integrate", "ba", "refresh", "swap_stall"}) {
+    for (const char* k : {"mean", "p50", "p95", "p99"}) {
+      EXPECT_TRUE(r["timing_ms"][stage].contains(k)) << stage << "." << k;
+    }
+  }
+  // Clean depth, exact poses, 3 cm voxels: the mesh lies within a few mm of the room.
+  ASSERT_TRUE(r["eval"].contains("surface")) << r.dump(1);
+  EXPECT_LT(r["eval"]["surface"]["accuracy_mean_m"].get<double>(), 0.006);
+  EXPECT_TRUE(std::filesystem::exists(*dir_ / "run/mesh.ply"));
+  EXPECT_TRUE(std::filesystem::exists(*dir_ / "run/map.vdb"));
+  EXPECT_EQ(Lines(*dir_ / "run/trajectory.tum.txt"), 20u);
+  EXPECT_EQ(Lines(*dir_ / "run/trajectory.kitti.txt"), 20u);
+  EXPECT_THAT(out, HasSubstr("final grid holds 20 frames"));
+}
+
+// Starts a run in the background, sends `signal` after `delay_s`, returns the exit code.
+int RunAndSignal(const std::string& args, const char* signal, double delay_s, std::string* out) {
+  const std::string script = Dualgrid() + " run " + args + " & pid=$!; sleep " +
+                             std::to_string(delay_s) + "; kill -" + signal +
+                             " $pid; wait $pid; echo rc=$?";
+  RunCommand("sh -c '" + script + "'", out);
+  const auto pos = out->rfind("rc=");
+  return pos == std::string::npos ? -1 : std::stoi(out->substr(pos + 3));
+}
+
+TEST_F(RunCli, SigintAndSigtermWriteTheOutputsAndExitWithTheDocumentedCode) {
+  std::string out;
+  ASSERT_EQ(
+      RunCommand(Dualgrid() + " synth --scene room --frames 100 --no-mesh --out " + *dir_ / "long",
+                 &out),
+      0)
+      << out;
+  for (const auto& [signal, code] : {std::pair<const char*, int>{"INT", 130}, {"TERM", 143}}) {
+    const std::string run_dir = *dir_ / (std::string("signal_") + signal);
+    const int rc =
+        RunAndSignal("--config " + ConfigPath("synthetic_room.yaml") + " --data " + *dir_ / "long" +
+                         " --out " + run_dir + " --set integrator=rfusion --no-preview",
+                     signal, 1.0, &out);
+    const nlohmann::json r = Json(run_dir + "/report.json");
+    if (!r["interrupted"].get<bool>()) GTEST_SKIP() << "100 frames were fused within 1 s";
+    EXPECT_EQ(rc, code) << signal << ": " << out;
+    EXPECT_LT(r["frames_read"].get<int>(), 100);
+    EXPECT_EQ(r["frames_fused_primary"], r["frames_read"]);
+    EXPECT_EQ(Lines(run_dir + "/trajectory.tum.txt"), r["frames_read"].get<std::size_t>());
+    EXPECT_TRUE(std::filesystem::exists(run_dir + "/mesh.ply"));
+    EXPECT_THAT(out, HasSubstr("interrupted by SIG"));
+  }
+}
+
+TEST_F(RunCli, BadConfigIsOneLineNamingTheKey) {
+  std::string out;
+  WriteTextFile(*dir_ / "bad.yaml", "pose_source: supplied\nrefresh:\n  enabeld: true\n");
+  EXPECT_EQ(RunCommand(Dualgrid() + " run --config " + *dir_ / "bad.yaml" + " --data " +
+                           *dir_ / "room" + " --out " + *dir_ / "bad",
+                       &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("refresh.enabeld"));
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  EXPECT_EQ(RunCommand(Dualgrid() + " run --data " + *dir_ / "room" + " --out " + *dir_ / "bad" +
+                           " --set pose_source=gps",
+                       &out),
+            2);
+  EXPECT_THAT(out, HasSubstr("pose_source"));
+}
+
+TEST(RunCliRealData, KittiStereoWithBundleAdjustment) {
+  DG_REQUIRE_DATA(path, "kitti-06-stereo-51");
+  TempDir dir;
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " run --config " + ConfigPath("kitti_stereo.yaml") +
+                           " --data " + path + " --out " + dir / "run" + " --eval --no-preview",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json r = Json(dir / "run/report.json");
+  EXPECT_EQ(r["frames_read"], 51);
+  EXPECT_EQ(r["frames_lost"], 0);
+  EXPECT_GE(r["ba_runs"].get<int>(), 10);
+  EXPECT_GT(r["mesh"]["triangles"].get<int>(), 10000);
+  const Mesh mesh = ReadPly(dir / "run/mesh.ply");
+  EXPECT_EQ(mesh.colors.size(), mesh.vertices.size()) << "grey images give grey vertex colours";
+  // Bound: the VO alone reaches 0.124 m on these 60 m (docs/tracking.md); BA must not make it
+  // worse, and 0.2 m is 0.33 % of the distance.
+  EXPECT_LT(r["eval"]["ate_rmse_m"].get<double>(), 0.2);
+  EXPECT_LE(r["eval"]["ate_rmse_m"].get<double>(), r["eval"]["ate_rmse_m_vo"].get<double>() + 0.01);
+  RecordProperty("ate_rmse_m", std::to_string(r["eval"]["ate_rmse_m"].get<double>()));
+}
+
+TEST(RunCliRealData, SevenScenesWithSuppliedPoses) {
+  DG_REQUIRE_DATA(path, "7scenes-redkitchen-500");
+  TempDir dir;
+  std::string out;
+  ASSERT_EQ(RunCommand(Dualgrid() + " run --config " + ConfigPath("sevenscenes_posed.yaml") +
+                           " --data " + path + " --out " + dir / "run" +
+                           " --set max_frames=60 --set voxel_size_m=0.04 --no-preview",
+                       &out),
+            0)
+      << out;
+  const nlohmann::json r = Json(dir / "run/report.json");
+  EXPECT_EQ(r["frames_read"], 60);
+  EXPECT_EQ(r["frames_fused_primary"], 60);
+  EXPECT_GT(r["mesh"]["triangles"].get<int>(), 5000);  // measured 9314
+  const Mesh mesh = ReadPly(dir / "run/mesh.ply");
+  EXPECT_EQ(mesh.colors.size(), mesh.vertices.size()) << "a coloured mesh";
+}
+
+}  // namespace
+}  // namespace dg::test
