@@ -7,7 +7,7 @@ dg_add_library(pipeline
 
 add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc bench_tracking_command.cc eval_command.cc experiment_command.cc
                         experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc
-                        fuse_command.cc info_command.cc plots.cc run_command.cc synth_command.cc track_command.cc)
+                        fuse_command.cc info_command.cc plots.cc run_command.cc synth_command.cc track_command.cc vocabulary_command.cc)
 target_link_libraries(dualgrid PRIVATE dg_defaults dg::pipeline dg::io dg::tracking dg::mapping dg::eval CLI11::CLI11
                       opencv_imgcodecs nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(dualgrid PRIVATE DG_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"

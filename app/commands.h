@@ -224,4 +224,20 @@ struct RunArgs {
 void AddRunCommand(CLI::App* app, RunArgs* args);
 int RunRun(const RunArgs& args);
 
+// `dualgrid vocabulary` (app/vocabulary_command.cc): trains the loop-closure vocabulary.
+struct VocabularyArgs {
+  CLI::App* command = nullptr;  ///< set by AddVocabularyCommand
+  std::string data;
+  std::string out;
+  std::string format;
+  int max_frames = 0;  ///< 0 = all, else evenly spread
+  int branching = 10;
+  int levels = 4;
+  int max_descriptors = 400000;
+  std::uint64_t seed = 1;
+};
+
+void AddVocabularyCommand(CLI::App* app, VocabularyArgs* args);
+int RunVocabulary(const VocabularyArgs& args);
+
 }  // namespace dg::cli

@@ -47,6 +47,8 @@ int main(int argc, char** argv) {
   dg::cli::AddExperimentCommand(&app, &experiment_args);
   dg::cli::TrackArgs track_args;
   dg::cli::AddTrackCommand(&app, &track_args);
+  dg::cli::VocabularyArgs vocabulary_args;
+  dg::cli::AddVocabularyCommand(&app, &vocabulary_args);
 
   dg::cli::RunArgs run_args;
   dg::cli::AddRunCommand(&app, &run_args);
@@ -64,6 +66,7 @@ int main(int argc, char** argv) {
     if (experiment_args.command->parsed()) return dg::cli::RunExperiment(experiment_args);
     if (track_args.command->parsed()) return dg::cli::RunTrack(track_args);
     if (run_args.command->parsed()) return dg::cli::RunRun(run_args);
+    if (vocabulary_args.command->parsed()) return dg::cli::RunVocabulary(vocabulary_args);
     if (eval_args.surface->parsed() || eval_args.traj->parsed()) return dg::cli::RunEval(eval_args);
     if (bench_filters_args.command->parsed()) return dg::cli::RunBenchFilters(bench_filters_args);
     if (bench_tracking_args.command->parsed())

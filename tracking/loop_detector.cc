@@ -3,6 +3,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -24,6 +25,7 @@ void LoopDetectorOptions::Check() const {
   if (!(min_score_ratio >= 0.0)) fail("loop.min_score_ratio", "must be >= 0");
   if (!(min_score >= 0.0 && min_score <= 1.0)) fail("loop.min_score", "must be in [0, 1]");
   if (max_candidates < 1) fail("loop.max_candidates", "must be >= 1");
+  if (match_node_level < 0) fail("loop.match_node_level", "must be >= 0");
   if (match_max_distance < 0 || match_max_distance > 256)
     fail("loop.match_max_distance", "must be 0..256");
   if (!(match_ratio > 0.0 && match_ratio <= 1.0)) fail("loop.match_ratio", "must be in (0, 1]");
@@ -39,6 +41,8 @@ struct StoredKeyframe {
   cv::Mat descriptors;                    // one row per stored point
   std::vector<Eigen::Vector3d> points_c;  // keyframe camera frame, metres
   std::vector<int> keypoint;              // index into the keyframe's features
+  // Rows by vocabulary node (at LoopDetectorOptions::match_node_level).
+  std::unordered_map<std::uint32_t, std::vector<int>> rows_by_node;
 };
 
 double ThreadCpuMs() {
@@ -47,7 +51,8 @@ double ThreadCpuMs() {
   return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-StoredKeyframe Store(KeyframeId id, const KeyframeFeatures& f) {
+StoredKeyframe Store(KeyframeId id, const KeyframeFeatures& f, const Vocabulary& vocabulary,
+                     int node_level) {
   StoredKeyframe s;
   s.id = id;
   std::vector<int> rows;
@@ -59,6 +64,11 @@ StoredKeyframe Store(KeyframeId id, const KeyframeFeatures& f) {
     s.points_c.push_back(f.points_c[static_cast<std::size_t>(rows[r])]);
   }
   s.keypoint = std::move(rows);
+  for (int r = 0; r < s.descriptors.rows; ++r) {
+    std::uint32_t node = 0;
+    vocabulary.WordOf(s.descriptors.ptr(r), node_level, &node);
+    s.rows_by_node[node].push_back(r);
+  }
   return s;
 }
 
@@ -91,6 +101,7 @@ const PlaceDatabase& LoopDetector::database() const { return impl_->database; }
 
 std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
                                                    const KeyframeFeatures& features) {
+  assert((impl_->keyframes.empty() || impl_->keyframes.back().id < id) && "ids must increase");
   const auto start = std::chrono::steady_clock::now();
   const double cpu_start = ThreadCpuMs();
   ++stats_.queries;
@@ -121,11 +132,10 @@ std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
     }
   }
   if (!any) ++stats_.no_candidate;
-  if (loop) ++stats_.accepted;
 
   impl_->database.Add(id, bow);
   impl_->index[id] = impl_->keyframes.size();
-  impl_->keyframes.push_back(Store(id, features));
+  impl_->keyframes.push_back(Store(id, features, *impl_->vocabulary, options_.match_node_level));
   stats_.query_ms_total +=
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   stats_.query_cpu_ms_total += ThreadCpuMs() - cpu_start;
@@ -151,8 +161,12 @@ std::optional<LoopCandidate> LoopDetector::Verify(KeyframeId query,
   std::vector<int> point_dist(static_cast<std::size_t>(rows), std::numeric_limits<int>::max());
   for (int q = 0; q < features.descriptors.rows; ++q) {
     const unsigned char* dq = features.descriptors.ptr(q);
+    std::uint32_t node = 0;
+    impl_->vocabulary->WordOf(dq, options_.match_node_level, &node);
+    const auto bucket = m.rows_by_node.find(node);
+    if (bucket == m.rows_by_node.end()) continue;
     int best = std::numeric_limits<int>::max(), second = best, best_j = -1;
-    for (int j = 0; j < rows; ++j) {
+    for (int j : bucket->second) {
       const int d = DescriptorDistance(dq, m.descriptors.ptr(j));
       if (d < best) {
         second = best;
@@ -209,6 +223,7 @@ std::optional<LoopCandidate> LoopDetector::Verify(KeyframeId query,
     ++stats_.rejected_inliers;
     return std::nullopt;
   }
+  ++stats_.accepted;
   LoopCandidate loop;
   loop.query = query;
   loop.match = match;

@@ -35,6 +35,10 @@ struct LoopDetectorOptions {
   double min_score = 0.005;
   /// Candidates verified per query at most, best score first; the first that passes is the loop.
   int max_candidates = 3;
+  /// Descriptor matching compares only features under the same vocabulary node at this depth
+  /// (DBoW2's direct index, ORB-SLAM's SearchByBoW; 2 of a 10^4-word tree = 100 nodes); 0 =
+  /// every query keypoint against every candidate point.
+  int match_node_level = 2;
   /// Descriptor matching of the query's keypoints to the candidate's 3-D points: max Hamming
   /// distance (of 256 bits) and best / second-best ratio.
   int match_max_distance = 64;
@@ -70,7 +74,7 @@ struct LoopCandidate {
 struct LoopDetectorStats {
   long queries = 0;             ///< keyframes processed
   long candidates = 0;          ///< candidates sent to verification
-  long accepted = 0;            ///< verified loops returned
+  long accepted = 0;            ///< verified loops (by Process or Verify)
   long rejected = 0;            ///< candidates that failed verification (the sum of the next three)
   long rejected_matches = 0;    ///< fewer than min_matches descriptor matches
   long rejected_ransac = 0;     ///< RANSAC found no pose

@@ -275,10 +275,14 @@ Vocabulary Vocabulary::Train(const std::vector<cv::Mat>& images, const Vocabular
   return v;
 }
 
-std::uint32_t Vocabulary::WordOf(const unsigned char* descriptor) const {
+std::uint32_t Vocabulary::WordOf(const unsigned char* descriptor, int node_level,
+                                 std::uint32_t* node_at_level) const {
   const Desc d = ToDesc(descriptor);
   std::size_t node = 0;
-  while (nodes_[node].children > 0) {
+  for (int depth = 0;; ++depth) {
+    if (node_at_level != nullptr && depth <= node_level)
+      *node_at_level = static_cast<std::uint32_t>(node);
+    if (nodes_[node].children == 0) break;
     const auto first = static_cast<std::size_t>(nodes_[node].first_child);
     std::size_t best = first;
     int best_d = std::numeric_limits<int>::max();

@@ -65,7 +65,11 @@ class Vocabulary {
   /// TF-IDF vector of an image's descriptors: tf = n_word / n, weight = tf * idf, L1-normalised.
   BowVector Transform(const cv::Mat& descriptors) const;
   /// Leaf word of one 32-byte descriptor (greedy descent, nearest child by Hamming distance).
-  std::uint32_t WordOf(const unsigned char* descriptor) const;
+  /// With `node`, also the tree node the descent passes at depth `node_level` (0 = the root; the
+  /// leaf itself when it is shallower): DBoW2's direct index, which restricts descriptor
+  /// matching to features under the same node.
+  std::uint32_t WordOf(const unsigned char* descriptor, int node_level = 0,
+                       std::uint32_t* node = nullptr) const;
 
   std::size_t words() const { return idf_.size(); }
   std::size_t nodes() const { return nodes_.size(); }

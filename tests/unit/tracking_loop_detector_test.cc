@@ -97,13 +97,16 @@ TEST(LoopDetector, EveryAcceptedLoopIsARevisitAndNoneOnTheOpenStretch) {
   }
   const double precision = accepted > 0 ? static_cast<double>(true_loops) / accepted : 1.0;
   RecordProperty("precision", std::to_string(precision));
+  const double q = static_cast<double>(std::max(1L, r.stats.queries));
   std::printf(
       "loop detector: %d accepted, precision %.3f; stats: queries %ld, candidates %ld, "
       "accepted %ld, rejected %ld (matches %ld, ransac %ld, inliers %ld), no candidate "
-      "%ld; %.1f ms per query, rendering %.1f s\n",
+      "%ld; per query %.1f ms wall, %.1f ms thread CPU (verification %.1f); rendering "
+      "%.1f s\n",
       accepted, precision, r.stats.queries, r.stats.candidates, r.stats.accepted, r.stats.rejected,
       r.stats.rejected_matches, r.stats.rejected_ransac, r.stats.rejected_inliers,
-      r.stats.no_candidate, r.stats.query_ms_total / std::max(1L, r.stats.queries), r.render_s);
+      r.stats.no_candidate, r.stats.query_ms_total / q, r.stats.query_cpu_ms_total / q,
+      r.stats.verify_cpu_ms_total / q, r.render_s);
   EXPECT_EQ(r.stats.accepted, accepted);
   EXPECT_EQ(r.stats.rejected,
             r.stats.rejected_matches + r.stats.rejected_ransac + r.stats.rejected_inliers);
@@ -159,6 +162,7 @@ TEST(LoopDetector, VerifiedRelativePoseMatchesGroundTruth) {
 //   dualgrid synth --scene street --frames 420 --trajectory loop --format kitti
 //     --image-noise 2 --no-mesh --out /tmp/street_loop   (one line)
 //   DG_LOOP_SEQUENCE=/tmp/street_loop dg_tracking_tests --gtest_filter=LoopDetector.Tracker*
+// (DG_LOOP_NODE_LEVEL=n sets LoopDetectorOptions::match_node_level.)
 // A keyframe should close a loop when an older keyframe outside the temporal window is within
 // 5 m and 30 degrees of it (ground truth); an accepted loop is true when within 10 m.
 TEST(LoopDetector, TrackerKeyframesOnARenderedLoopSequence) {
@@ -170,12 +174,14 @@ TEST(LoopDetector, TrackerKeyframesOnARenderedLoopSequence) {
   const Camera& cam = reader->Info().camera;
   auto vocabulary =
       std::make_shared<const Vocabulary>(Vocabulary::Load(looptest::DefaultVocabularyPath()));
-  const LoopDetectorOptions options;
+  LoopDetectorOptions options;
+  if (const char* level = std::getenv("DG_LOOP_NODE_LEVEL"))
+    options.match_node_level = std::atoi(level);
   LoopDetector detector(options, vocabulary,
                         {cam.fx, cam.fy, cam.cx, cam.cy, reader->Info().stereo->baseline_m});
   std::vector<std::size_t> kf_frame;  // frame index per keyframe id
   int should = 0, detected = 0, accepted = 0, correct = 0, lost = 0, features_ok = 0;
-  std::vector<double> t_err, r_err;
+  std::vector<double> t_err, r_err, true_ratio, false_ratio;
   for (std::size_t i = 0; i < reader->Size(); ++i) {
     const TrackingResult tr = tracker.Track(reader->Read(i));
     lost += tr.status == TrackingStatus::kLost;
@@ -194,6 +200,22 @@ TEST(LoopDetector, TrackerKeyframesOnARenderedLoopSequence) {
         expected = true;
     }
     should += expected;
+    {
+      // Score of each database candidate relative to the best of the 3 previous keyframes, split
+      // by ground truth (what min_score_ratio separates).
+      const BowVector bow = vocabulary->Transform(f.descriptors);
+      double reference = 0.0;
+      for (std::int64_t k = tr.keyframe.value() - 1; k >= 0 && k >= tr.keyframe.value() - 3; --k)
+        reference = std::max(reference, BowScore(bow, *detector.database().Find(KeyframeId(k))));
+      const std::int64_t newest = tr.keyframe.value() - options.temporal_window_keyframes - 1;
+      if (newest >= 0 && reference > 0.0) {
+        for (const PlaceMatch& m : detector.database().Query(bow, 3, KeyframeId(newest))) {
+          const Pose T =
+              gt[kf_frame[static_cast<std::size_t>(m.keyframe.value())]].T_w_c.inverse() * T_w_q;
+          (T.translation().norm() < 10.0 ? true_ratio : false_ratio).push_back(m.score / reference);
+        }
+      }
+    }
     const auto loop = detector.Process(tr.keyframe, f);
     if (!loop) continue;
     ++accepted;
@@ -222,6 +244,17 @@ TEST(LoopDetector, TrackerKeyframesOnARenderedLoopSequence) {
       st.query_ms_total / q, st.query_cpu_ms_total / q, st.verify_cpu_ms_total / q,
       t_err.empty() ? 0.0 : t_err[t_err.size() / 2], r_err.empty() ? 0.0 : r_err[r_err.size() / 2],
       t_err.empty() ? 0.0 : t_err.back(), r_err.empty() ? 0.0 : r_err.back());
+  std::sort(true_ratio.begin(), true_ratio.end());
+  std::sort(false_ratio.begin(), false_ratio.end());
+  auto quantile = [](const std::vector<double>& v, double q) {
+    return v.empty() ? 0.0 : v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
+  };
+  std::printf(
+      "score / best-neighbour score of the top-3 candidates: true %zu (min %.3f, p10 %.3f, "
+      "median %.3f), false %zu (median %.3f, p90 %.3f, p99 %.3f, max %.3f)\n",
+      true_ratio.size(), quantile(true_ratio, 0.0), quantile(true_ratio, 0.1),
+      quantile(true_ratio, 0.5), false_ratio.size(), quantile(false_ratio, 0.5),
+      quantile(false_ratio, 0.9), quantile(false_ratio, 0.99), quantile(false_ratio, 1.0));
   EXPECT_EQ(features_ok, static_cast<int>(kf_frame.size()));
   EXPECT_EQ(correct, accepted);
   ASSERT_GT(should, 0);
