@@ -6,7 +6,7 @@ dg_add_library(pipeline
   PRIVATE_DEPS yaml-cpp opencv_imgcodecs opencv_imgproc)
 
 add_executable(dualgrid main.cc bench_command.cc bench_filters_command.cc bench_tracking_command.cc eval_command.cc experiment_command.cc
-                        experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc
+                        experiment_convergence.cc experiment_farsighted.cc experiment_noise_room.cc experiment_pose_noise.cc
                         fuse_command.cc info_command.cc plots.cc run_command.cc synth_command.cc track_command.cc vocabulary_command.cc)
 target_link_libraries(dualgrid PRIVATE dg_defaults dg::pipeline dg::io dg::tracking dg::mapping dg::eval CLI11::CLI11
                       opencv_imgcodecs nlohmann_json::nlohmann_json TBB::tbb)

@@ -1,6 +1,6 @@
 // `dualgrid experiment ...`: the thesis experiments of ALGORITHMS.md §9 (issue 4,
 // docs/experiments.md). This file holds the CLI and the shared helpers; the experiments live in
-// app/experiment_{convergence,farsighted,noise_room}.cc.
+// app/experiment_{convergence,farsighted,noise_room,pose_noise}.cc.
 
 #include <algorithm>
 #include <cstdarg>
@@ -125,6 +125,17 @@ double Percentile(std::vector<double> values, double p) {
 
 }  // namespace experiment
 
+namespace {
+struct PoseNoiseCommand {
+  CLI::App* command = nullptr;
+  experiment::PoseNoiseArgs args;
+};
+PoseNoiseCommand& PoseNoiseState() {
+  static PoseNoiseCommand state;
+  return state;
+}
+}  // namespace
+
 void AddExperimentCommand(CLI::App* app, ExperimentArgs* args) {
   args->command =
       app->add_subcommand("experiment", "Reproduce the thesis experiments (docs/experiments.md)");
@@ -199,12 +210,61 @@ void AddExperimentCommand(CLI::App* app, ExperimentArgs* args) {
   room->add_option("--samples", n.samples, "GT samples for completeness")->capture_default_str();
   room->add_option("--seed", n.seed, "Noise seed")->capture_default_str();
   args->noise_room = room;
+
+  // ExperimentArgs (app/commands.h) has no slot for pose-noise yet: its arguments live here,
+  // reset whenever the command is registered (one CLI per process; tests build several).
+  experiment::PoseNoiseArgs& p = PoseNoiseState().args;
+  p = experiment::PoseNoiseArgs{};
+  CLI::App* pose = args->command->add_subcommand(
+      "pose-noise",
+      "Synthetic room with injected pose noise: surface error of plain vs pose-aware weights "
+      "(ALGORITHMS.md section 13)");
+  pose->add_option("--out", p.out, "Output folder")->required();
+  pose->add_option("--levels-cm", p.levels_cm,
+                   "Comma list of translation sigmas of the noisy frames, cm")
+      ->capture_default_str();
+  pose->add_option("--rotation-per-translation", p.rotation_per_translation,
+                   "Rotation sigma per translation sigma, rad/m")
+      ->capture_default_str();
+  pose->add_option("--noisy-fraction", p.noisy_fraction,
+                   "Share of frames with the full noise (seeded random choice)")
+      ->capture_default_str();
+  pose->add_option("--quiet-ratio", p.quiet_ratio,
+                   "Noise sigma of the other frames relative to the noisy ones")
+      ->capture_default_str();
+  pose->add_option("--frames", p.frames, "Frames per trajectory")->capture_default_str();
+  pose->add_option("--trajectories", p.trajectories, "Comma list of orbit | walk | loop | fast")
+      ->capture_default_str();
+  pose->add_option("--depth-noise", p.depth_noise, "none | kinect | stereo")->capture_default_str();
+  pose->add_option("--integrators", p.integrators, "Comma list of weighted | rls | rfusion")
+      ->capture_default_str();
+  pose->add_option("--resolution", p.resolution, "WxH; fx = 525 px * W / 640")
+      ->capture_default_str();
+  pose->add_option("--voxel-size", p.voxel_size_m, "Voxel edge tau, m")->capture_default_str();
+  pose->add_option("--truncation-voxels", p.truncation_voxels,
+                   "Truncation mu in voxels; 0 = from the first frame's depth noise")
+      ->capture_default_str();
+  pose->add_option("--depth-sigma", p.depth_sigma_m,
+                   "Depth sigma the constant weights stand for in the pose-aware runs, m "
+                   "(0 = estimated from the first frame, >= 1 mm)")
+      ->capture_default_str();
+  pose->add_option("--min-weight", p.min_weight,
+                   "W_min of the second (masked) mesh of every run, units of sigma_z measurements")
+      ->capture_default_str();
+  pose->add_option("--samples", p.samples, "GT samples for completeness")->capture_default_str();
+  pose->add_option("--seed", p.seed, "Noise seed")->capture_default_str();
+  pose->add_flag("--no-plots", p.no_plots, "Skip the PNG");
+  PoseNoiseState().command = pose;
 }
 
 int RunExperiment(const ExperimentArgs& args) {
   if (args.convergence->parsed()) return experiment::RunConvergence(args.convergence_args);
   if (args.farsighted->parsed()) return experiment::RunFarsighted(args.farsighted_args);
   if (args.noise_room->parsed()) return experiment::RunNoiseRoom(args.noise_room_args);
+  const PoseNoiseCommand& pose_noise = PoseNoiseState();
+  if (pose_noise.command && pose_noise.command->parsed()) {
+    return experiment::RunPoseNoise(pose_noise.args);
+  }
   return kExitBadInput;  // CLI11 requires one subcommand; not reached
 }
 

@@ -3,6 +3,7 @@
 
 usage: plot_experiment.py convergence DIR   -> DIR/convergence.png from DIR/convergence.csv
        plot_experiment.py farsighted DIR    -> DIR/farsighted.png from DIR/farsighted_profile.csv
+       plot_experiment.py pose_noise DIR    -> DIR/pose_noise.png from DIR/pose_noise.csv
 
 Needs matplotlib (python3-matplotlib); exits 1 with a one-line message when it is missing.
 """
@@ -74,8 +75,34 @@ def farsighted(plt, out_dir):
     save(fig, os.path.join(out_dir, "farsighted.png"))
 
 
+def pose_noise(plt, out_dir):
+    rows = read_csv(os.path.join(out_dir, "pose_noise.csv"))
+    names = []
+    for r in rows:
+        if r["integrator"] not in names:
+            names.append(r["integrator"])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, column, label in ((axes[0], "accuracy_mean_m", "mean"), (axes[1], "accuracy_p90_m", "p90")):
+        for i, name in enumerate(names):
+            for weights, prefix, style, text in (("plain", "", "--", "plain"),
+                                                 ("pose_aware", "", "-", "pose-aware"),
+                                                 ("pose_aware", "masked_", ":", "pose-aware, mesh W_min")):
+                sub = [r for r in rows if r["integrator"] == name and r["weights"] == weights]
+                ax.plot([float(r["sigma_t_cm"]) for r in sub],
+                        [1e3 * float(r[prefix + column]) for r in sub], style, marker="o",
+                        color="C%d" % i, label="%s, %s" % (name, text), lw=1.4)
+        ax.set_xlabel("translation sigma of the noisy frames (cm)")
+        ax.set_ylabel("surface accuracy %s (mm)" % label)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Injected pose noise: mean error")
+    axes[1].set_title("90th percentile")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    save(fig, os.path.join(out_dir, "pose_noise.png"))
+
+
 def main():
-    if len(sys.argv) != 3 or sys.argv[1] not in ("convergence", "farsighted"):
+    if len(sys.argv) != 3 or sys.argv[1] not in ("convergence", "farsighted", "pose_noise"):
         print(__doc__.strip().splitlines()[2], file=sys.stderr)
         return 2
     try:
@@ -86,7 +113,7 @@ def main():
     except ImportError:
         print("plot_experiment.py: matplotlib is not installed (python3-matplotlib)", file=sys.stderr)
         return 1
-    {"convergence": convergence, "farsighted": farsighted}[sys.argv[1]](plt, sys.argv[2])
+    {"convergence": convergence, "farsighted": farsighted, "pose_noise": pose_noise}[sys.argv[1]](plt, sys.argv[2])
     return 0
 
 
