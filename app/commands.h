@@ -45,6 +45,7 @@ struct SynthArgs {
   std::uint64_t seed = 1;
   std::string out;
   bool no_mesh = false;
+  double resolution_scale = 1.0;  ///< of the scene's default camera
 };
 
 void AddSynthCommand(CLI::App* app, SynthArgs* args);

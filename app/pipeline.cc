@@ -478,9 +478,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           kf.images.depth = depth;
           kf.images.color = t.color;
           t.depth = depth;  // fused below without filtering twice
+          kf.features = std::move(t.tracking.keyframe_features);
           s.store->Add(std::move(kf));
-          s.ba_abort = true;  // a running solve gives way to the new keyframe
           s.ba_requests.Push(std::move(request));
+          // A running solve gives way when a second keyframe arrived during it (the BA thread
+          // drains the queue before each solve): it is falling behind.
+          if (s.ba_requests.size() >= 2) s.ba_abort = true;
         }
         ++c.keyframes;
         ++s.keyframes;

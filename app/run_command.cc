@@ -334,6 +334,7 @@ int RunRun(const RunArgs& args) {
   report["config"] = config.Values();
 
   std::string eval_line;
+  std::optional<Eigen::Matrix4d> T_gt_est;  // VO: the map's frame onto the ground truth's
   if (args.eval) {
     const std::optional<Trajectory> gt_all = reader->Poses();
     if (gt_all && o.pose_source == pipeline::PoseSource::kVo) {
@@ -345,6 +346,7 @@ int RunRun(const RunArgs& args) {
         est.Add(result.trajectory[i].t_ns, result.trajectory[i].T_w_c);
       }
       const eval::AssociatedPoses pairs = eval::AssociateByIndex(gt, est, false);
+      T_gt_est = eval::Align(pairs, eval::Alignment::kSe3);
       const eval::TrajectoryErrors e = eval::EvaluateTrajectory(pairs, eval::Alignment::kSe3);
       Trajectory est_vo;
       for (std::size_t i = 0; i < result.trajectory_vo.size(); ++i) {
@@ -372,9 +374,20 @@ int RunRun(const RunArgs& args) {
     const std::string gt_path = std::filesystem::exists(gt_mesh_here) ? gt_mesh_here : gt_mesh_path;
     if (std::filesystem::exists(gt_path) && !mesh.vertices.empty()) {
       const Mesh gt_mesh = ReadPly(gt_path);
+      // VO maps live in the first camera's frame: evaluate them after the SE(3) alignment of the
+      // trajectory onto the ground truth (the one of eval_traj).
+      Mesh aligned = mesh;
+      if (T_gt_est) {
+        for (auto& v : aligned.vertices) {
+          v = (T_gt_est->topLeftCorner<3, 3>() * v.cast<double>() +
+               T_gt_est->topRightCorner<3, 1>())
+                  .cast<float>();
+        }
+      }
       eval::SurfaceEvalOptions so;
-      const eval::SurfaceEvalResult sr = eval::EvaluateSurface(gt_mesh, mesh, so);
+      const eval::SurfaceEvalResult sr = eval::EvaluateSurface(gt_mesh, aligned, so);
       report["eval"]["surface"] = {{"gt_mesh", gt_path},
+                                   {"aligned_by_trajectory", T_gt_est.has_value()},
                                    {"accuracy_mean_m", sr.accuracy.mean_m},
                                    {"accuracy_p90_m", sr.accuracy.p90_m},
                                    {"completeness_mean_m", sr.completeness.mean_m}};
@@ -387,6 +400,10 @@ int RunRun(const RunArgs& args) {
     if (eval_line.empty()) eval_line = "no ground truth (poses or gt_mesh.ply) to compare with";
   }
   WriteJson(args.out + "/report.json", report);
+  std::error_code ec;  // the spill folder is a cache: removed when the store left it empty
+  if (std::filesystem::is_empty(o.keyframes.spill_dir, ec) && !ec) {
+    std::filesystem::remove(o.keyframes.spill_dir, ec);
+  }
   if (!args.no_preview && !mesh.faces.empty()) RunPreviewScripts(args.out);
 
   std::printf(

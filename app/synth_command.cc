@@ -1,6 +1,7 @@
 #include <cstdio>
 
 #include "app/commands.h"
+#include "core/error.h"
 #include "io/synth/generator.h"
 
 namespace dg::cli {
@@ -42,6 +43,9 @@ void AddSynthCommand(CLI::App* app, SynthArgs* args) {
   sub->add_option("--seed", args->seed, "Random seed (textures, noise)")->capture_default_str();
   sub->add_option("--out", args->out, "Output folder")->required();
   sub->add_flag("--no-mesh", args->no_mesh, "Do not write gt_mesh.ply");
+  sub->add_option("--resolution-scale", args->resolution_scale,
+                  "Scale of the scene's default image size (0.5 = half, same field of view)")
+      ->capture_default_str();
   args->command = sub;
 }
 
@@ -63,6 +67,12 @@ int RunSynth(const SynthArgs& args) {
   o.seed = args.seed;
   o.out_dir = args.out;
   o.write_mesh = !args.no_mesh;
+  if (!(args.resolution_scale > 0.0 && args.resolution_scale <= 4.0)) {
+    throw InputError(ErrorContext{"--resolution-scale", 0, ""}, "must be in (0, 4]");
+  }
+  if (args.resolution_scale != 1.0) {
+    o.camera = synth::ScaledCamera(synth::DefaultCamera(o.scene), args.resolution_scale);
+  }
   const synth::SynthSummary s = synth::GenerateSequence(o);
   std::printf("synth: %d frames, %.1f m path, %zu primitives, %zu GT triangles, %.1f ms per view\n",
               s.frames, s.trajectory_length_m, s.primitives, s.mesh_triangles,

@@ -155,14 +155,26 @@ std::string KittiProjectionLine(const char* label, const Camera& c, double tx) {
 
 }  // namespace
 
+Camera DefaultCamera(SceneKind scene) {
+  return scene == SceneKind::kRoom ? Camera{525.0, 525.0, 319.5, 239.5, 640, 480}
+                                   : Camera{718.856, 718.856, 607.1928, 185.2157, 1241, 376};
+}
+
+Camera ScaledCamera(const Camera& c, double scale) {
+  // Pixel centres: u' + 0.5 = scale (u + 0.5).
+  return Camera{c.fx * scale,
+                c.fy * scale,
+                (c.cx + 0.5) * scale - 0.5,
+                (c.cy + 0.5) * scale - 0.5,
+                static_cast<int>(std::lround(c.width * scale)),
+                static_cast<int>(std::lround(c.height * scale))};
+}
+
 SynthSummary GenerateSequence(const SynthOptions& input) {
   input.Check();
   SynthOptions o = input;
   const bool room = o.scene == SceneKind::kRoom;
-  if (o.camera.fx == 0.0) {
-    o.camera = room ? Camera{525.0, 525.0, 319.5, 239.5, 640, 480}
-                    : Camera{718.856, 718.856, 607.1928, 185.2157, 1241, 376};
-  }
+  if (o.camera.fx == 0.0) o.camera = DefaultCamera(o.scene);
   if (o.baseline_m <= 0.0) o.baseline_m = room ? 0.12 : 0.537;
   if (o.rate_hz <= 0.0) o.rate_hz = room ? 30.0 : 10.0;
   const bool any_noise = o.depth_noise.model != DepthNoise::kNone || o.outliers.rate > 0.0;

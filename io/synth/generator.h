@@ -52,6 +52,11 @@ struct SynthSummary {
 SynthSummary GenerateSequence(const SynthOptions& options);
 
 SceneKind ParseSceneKind(const std::string& name);
+/// The scene's default camera (room: 525 px, 640x480; street: KITTI 00-02, 718.856 px,
+/// 1241x376).
+Camera DefaultCamera(SceneKind scene);
+/// `camera` with the image scaled by `scale` (0.5 = half resolution, same field of view).
+Camera ScaledCamera(const Camera& camera, double scale);
 DepthNoise ParseDepthNoise(const std::string& name);
 OutputFormat ParseOutputFormat(const std::string& name);
 
