@@ -44,8 +44,11 @@ void LoopOptions::Check() const {
   if (vocabulary_path.empty()) {
     throw InputError(ErrorContext{"", 0, "loop.vocabulary"}, "required when loop.enabled");
   }
-  if (!(sequential_sigma_rad > 0.0) || !(sequential_sigma_m > 0.0)) {
-    throw InputError(ErrorContext{"", 0, "loop.sequential_sigma_m"}, "sigmas must be > 0");
+  if (!(translation_sigma_per_m >= 0.0) || !(rotation_sigma_rad_per_m >= 0.0)) {
+    throw InputError(ErrorContext{"", 0, "loop.translation_sigma_per_m"}, "must be >= 0");
+  }
+  if (!(min_translation_sigma_m > 0.0) || !(min_rotation_sigma_rad > 0.0)) {
+    throw InputError(ErrorContext{"", 0, "loop.min_translation_sigma_m"}, "sigmas must be > 0");
   }
   detector.Check();
   pose_graph.Check();
@@ -603,15 +606,24 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       for (std::size_t k = 0; k < before.size(); ++k) {
         graph.nodes.push_back({before[k].first, before[k].second, k == 0});
       }
-      Matrix6d sequential = Matrix6d::Zero();
-      sequential.diagonal() << Eigen::Vector3d::Constant(1.0 /
-                                                         std::pow(o.loop.sequential_sigma_rad, 2)),
-          Eigen::Vector3d::Constant(1.0 / std::pow(o.loop.sequential_sigma_m, 2));
+      // Sequential edges: sigmas grow with the distance between the keyframes (odometry drift
+      // is per metre: loop.translation_sigma_per_m, loop.rotation_sigma_rad_per_m), with floors.
+      auto sequential_information = [&](double distance_m) {
+        const double st =
+            std::max(o.loop.min_translation_sigma_m, o.loop.translation_sigma_per_m * distance_m);
+        const double sr =
+            std::max(o.loop.min_rotation_sigma_rad, o.loop.rotation_sigma_rad_per_m * distance_m);
+        Matrix6d information = Matrix6d::Zero();
+        information.diagonal() << Eigen::Vector3d::Constant(1.0 / (sr * sr)),
+            Eigen::Vector3d::Constant(1.0 / (st * st));
+        return information;
+      };
       for (std::size_t k = 1; k < before.size(); ++k) {
-        graph.edges.push_back({before[k - 1].first, before[k].first,
-                               before[k - 1].second.inverse() * before[k].second, sequential});
+        const Pose T_prev_k = before[k - 1].second.inverse() * before[k].second;
+        graph.edges.push_back({before[k - 1].first, before[k].first, T_prev_k,
+                               sequential_information(T_prev_k.translation().norm())});
       }
-      Matrix6d loop_information = sequential;
+      Matrix6d loop_information = sequential_information(0.0);
       if (lc.covariance_ok) {
         const Eigen::LDLT<Matrix6d> ldlt(lc.covariance);
         if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {

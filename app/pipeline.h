@@ -70,10 +70,13 @@ struct LoopOptions {
   bool enabled = false;         ///< off by default: it needs a vocabulary file
   std::string vocabulary_path;  ///< binary vocabulary (tracking/place_recognition.h); required
   tracking::LoopDetectorOptions detector;
-  /// Sigmas of the sequential pose-graph edges (rotation rad, translation m); the loop edge
-  /// takes the verification's covariance (or these when it has none).
-  double sequential_sigma_rad = 0.002;
-  double sequential_sigma_m = 0.02;
+  /// Sigmas of the sequential pose-graph edges, per metre between the two keyframes (odometry
+  /// drift: 1 % and 0.3 deg / 100 m), and their floors; the loop edge takes the verification's
+  /// covariance (or the floors when it has none).
+  double translation_sigma_per_m = 0.01;
+  double rotation_sigma_rad_per_m = 5e-5;
+  double min_translation_sigma_m = 0.005;
+  double min_rotation_sigma_rad = 5e-5;
   optimization::PoseGraphOptions pose_graph;
   void Check() const;
 };

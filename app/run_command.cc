@@ -84,10 +84,10 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"loop.min_score_ratio", T::kDouble, "0.3",
        "a candidate needs this share of the best neighbour's BoW score"},
       {"loop.min_inliers", T::kInt, "30", "verified loops need this many RANSAC inliers"},
-      {"loop.sequential_sigma_m", T::kDouble, "0.02",
-       "pose graph: sigma of the sequential edges, metres"},
-      {"loop.sequential_sigma_rad", T::kDouble, "0.002",
-       "pose graph: sigma of the sequential edges, radians"},
+      {"loop.translation_sigma_per_m", T::kDouble, "0.01",
+       "pose graph: translation sigma of a sequential edge per metre between its keyframes"},
+      {"loop.rotation_sigma_rad_per_m", T::kDouble, "5e-05",
+       "pose graph: rotation sigma of a sequential edge per metre, radians"},
       {"refresh.enabled", T::kBool, "true",
        "re-fuse the keyframes with corrected poses into a secondary grid and swap it in"},
       {"refresh.min_translation_m", T::kDouble, "0.05",
@@ -188,8 +188,8 @@ int RunRun(const RunArgs& args) {
   o.loop.detector.temporal_window_keyframes = config.GetInt("loop.temporal_window_keyframes");
   o.loop.detector.min_score_ratio = config.GetDouble("loop.min_score_ratio");
   o.loop.detector.min_inliers = config.GetInt("loop.min_inliers");
-  o.loop.sequential_sigma_m = config.GetDouble("loop.sequential_sigma_m");
-  o.loop.sequential_sigma_rad = config.GetDouble("loop.sequential_sigma_rad");
+  o.loop.translation_sigma_per_m = config.GetDouble("loop.translation_sigma_per_m");
+  o.loop.rotation_sigma_rad_per_m = config.GetDouble("loop.rotation_sigma_rad_per_m");
   o.refresh.enabled = config.GetBool("refresh.enabled");
   o.refresh.min_translation_m = config.GetDouble("refresh.min_translation_m");
   o.refresh.min_rotation_deg = config.GetDouble("refresh.min_rotation_deg");
