@@ -137,6 +137,11 @@ void Config::Set(const std::string& assignment) {
   Assign(assignment.substr(0, eq), assignment.substr(eq + 1), "--set", 0, "--set");
 }
 
+void Config::Load(const std::string& path, const std::vector<std::string>& assignments) {
+  if (!path.empty()) LoadFile(path);
+  for (const std::string& a : assignments) Set(a);
+}
+
 std::string Config::GetString(const std::string& key) const { return values_.at(key); }
 
 double Config::GetDouble(const std::string& key) const {

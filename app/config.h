@@ -30,6 +30,8 @@ class Config {
   void LoadFile(const std::string& path);
   /// Applies "key=value" (from --set). Throws InputError(key "--set ...") when malformed/unknown.
   void Set(const std::string& assignment);
+  /// The prelude of every command: LoadFile(path) when path is not empty, then each --set.
+  void Load(const std::string& path, const std::vector<std::string>& assignments);
 
   std::string GetString(const std::string& key) const;
   double GetDouble(const std::string& key) const;

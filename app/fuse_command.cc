@@ -51,17 +51,7 @@ void AddFuseCommand(CLI::App* app, FuseArgs* args) {
   args->command = sub;
 }
 
-namespace {
-
-nlohmann::json TimingJson(const TimingSummary& s) {
-  return {{"count", s.count},
-          {"mean", s.mean_ms},
-          {"p50", s.p50_ms},
-          {"p95", s.p95_ms},
-          {"p99", s.p99_ms}};
-}
-
-}  // namespace
+namespace {}  // namespace
 
 int RunFuse(const FuseArgs& args) {
   Config config(FuseConfigSchema());
@@ -71,8 +61,7 @@ int RunFuse(const FuseArgs& args) {
   }
   if (args.data.empty()) throw InputError(ErrorContext{"--data", 0, ""}, "is required");
   if (args.out.empty()) throw InputError(ErrorContext{"--out", 0, ""}, "is required");
-  if (!args.config.empty()) config.LoadFile(args.config);
-  for (const std::string& s : args.sets) config.Set(s);
+  config.Load(args.config, args.sets);
   if (!args.integrator.empty()) config.Set("integrator=" + args.integrator);
   if (!args.voxel_size.empty()) config.Set("voxel_size_m=" + args.voxel_size);
 

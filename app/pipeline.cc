@@ -6,6 +6,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <deque>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
@@ -478,7 +479,16 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           }
           cv::Mat depth = t.depth.empty() ? cv::Mat() : t.depth.clone();
           if (!depth.empty()) filters.Apply(&depth, s.camera, T_w_c, &times);
-          kf.images.depth = depth;
+          // Only the depth range the integrator uses is stored: one far stereo pixel (tiny
+          // disparity, z of kilometres) would otherwise set the store's quantum (max z / 65535)
+          // to metres and terrace every surface of the re-fusion.
+          if (!depth.empty()) {
+            cv::Mat out_of_range = (depth < o.integrator_options.min_depth_m) |
+                                   (depth > o.integrator_options.max_depth_m);
+            cv::Mat stored = depth.clone();
+            stored.setTo(std::numeric_limits<float>::quiet_NaN(), out_of_range);
+            kf.images.depth = stored;
+          }
           kf.images.color = t.color;
           t.depth = depth;  // fused below without filtering twice
           kf.features = std::move(t.tracking.keyframe_features);

@@ -42,14 +42,6 @@ extern "C" void OnStopSignal(int signal) {
   std::signal(signal, SIG_DFL);  // a second Ctrl-C kills at once
 }
 
-nlohmann::json TimingJson(const TimingSummary& s) {
-  return {{"count", s.count},
-          {"mean", s.mean_ms},
-          {"p50", s.p50_ms},
-          {"p95", s.p95_ms},
-          {"p99", s.p99_ms}};
-}
-
 std::vector<ConfigKey> RunConfigSchema() {
   using T = ConfigType;
   std::vector<ConfigKey> schema = pipeline::MappingConfigSchema();
@@ -156,8 +148,7 @@ int RunRun(const RunArgs& args) {
   }
   if (args.data.empty()) throw InputError(ErrorContext{"--data", 0, ""}, "is required");
   if (args.out.empty()) throw InputError(ErrorContext{"--out", 0, ""}, "is required");
-  if (!args.config.empty()) config.LoadFile(args.config);
-  for (const std::string& s : args.sets) config.Set(s);
+  config.Load(args.config, args.sets);
 
   pipeline::PipelineOptions o;
   o.pose_source = pipeline::ParsePoseSource(config.GetString("pose_source"));

@@ -112,10 +112,6 @@ std::string FormatDouble(double v) {
   return s.str();
 }
 
-nlohmann::json TimingJson(const TimingSummary& s) {
-  return {{"count", s.count}, {"mean", s.mean_ms}, {"p50", s.p50_ms}, {"p95", s.p95_ms}};
-}
-
 std::vector<ConfigKey> TrackConfigSchema() {
   std::vector<ConfigKey> schema = TrackerConfigSchema("");
   schema.push_back({"max_frames", ConfigType::kInt, "0", "stop after this many frames; 0 = all"});
@@ -151,8 +147,7 @@ tracking::TrackerOptions LoadTrackerOptions(const std::string& config_file,
                                             const std::vector<std::string>& sets,
                                             std::map<std::string, std::string>* values) {
   Config config(TrackConfigSchema());
-  if (!config_file.empty()) config.LoadFile(config_file);
-  for (const std::string& s : sets) config.Set(s);
+  config.Load(config_file, sets);
   if (values) *values = config.Values();
   return TrackerOptionsFrom(config, "");
 }
@@ -183,8 +178,7 @@ int RunTrack(const TrackArgs& args) {
   }
   if (args.data.empty()) throw InputError(ErrorContext{"--data", 0, ""}, "is required");
   if (args.out.empty()) throw InputError(ErrorContext{"--out", 0, ""}, "is required");
-  if (!args.config.empty()) config.LoadFile(args.config);
-  for (const std::string& s : args.sets) config.Set(s);
+  config.Load(args.config, args.sets);
   if (args.max_frames > 0) config.Set("max_frames=" + std::to_string(args.max_frames));
   const tracking::TrackerOptions options = TrackerOptionsFrom(config, "");
   const int max_frames = config.GetInt("max_frames");

@@ -43,4 +43,12 @@ nlohmann::json ReadJson(const std::string& path) {
   }
 }
 
+nlohmann::json TimingJson(const TimingSummary& s) {
+  return {{"count", s.count},
+          {"mean", s.mean_ms},
+          {"p50", s.p50_ms},
+          {"p95", s.p95_ms},
+          {"p99", s.p99_ms}};
+}
+
 }  // namespace dg

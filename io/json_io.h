@@ -4,7 +4,12 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "core/timing.h"
+
 namespace dg {
+
+/// A stage's timing for report.json: count, mean, p50, p95, p99 (milliseconds).
+nlohmann::json TimingJson(const TimingSummary& summary);
 
 /// Writes `j` to `path` atomically (WriteFileAtomically): pretty-printed with a 2-space indent and
 /// a trailing newline. Invalid UTF-8 in strings is replaced by U+FFFD rather than thrown on.
