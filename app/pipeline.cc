@@ -173,6 +173,10 @@ struct Pipeline::State {
   std::atomic<bool> failed{false};
 
   std::atomic<bool> ba_abort{false};
+  /// Held by the mapping thread while it derives a new keyframe's pose from its reference and
+  /// adds it, and by the BA thread while it writes solved poses back (and moves the keyframes
+  /// added meanwhile): a keyframe never chains from a pose that is being replaced.
+  std::mutex pose_mutex;
 
   // The refresh thread's grid, waiting for the mapping thread's swap.
   std::mutex slot_mutex;
@@ -441,8 +445,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const Frame& frame = *t.frame;
       Pose T_w_c = t.T_o_c;
       Pose T_ref_c = Pose::Identity();
+      std::unique_lock<std::mutex> pose_lock(s.pose_mutex, std::defer_lock);
       if (t.is_keyframe) {
         // Insertion pose: through the previous reference keyframe's corrected pose.
+        pose_lock.lock();
         Pose T_w_new = t.T_o_c;
         if (reference.valid() && s.use_store) {
           T_w_new = T_w_k(reference) * (T_o_k.at(reference.value()).inverse() * t.T_o_c);
@@ -493,6 +499,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           t.depth = depth;  // fused below without filtering twice
           kf.features = std::move(t.tracking.keyframe_features);
           s.store->Add(std::move(kf));
+          pose_lock.unlock();
           s.ba_requests.Push(std::move(request));
           // A running solve gives way when a second keyframe arrived during it (the BA thread
           // drains the queue before each solve): it is falling behind.
@@ -574,6 +581,23 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     if (o.loop.enabled) detector.emplace(o.loop.detector, s.vocabulary, camera);
     tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
     const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
+
+    // Writes solved poses back. Keyframes added after the snapshot chain from its newest keyframe
+    // by odometry: they move with that keyframe's correction, under pose_mutex.
+    auto write_back = [&](const std::vector<std::pair<KeyframeId, Pose>>& solved,
+                          const std::vector<std::pair<KeyframeId, Pose>>& snapshot) {
+      std::lock_guard<std::mutex> lock(s.pose_mutex);
+      const KeyframeId last = snapshot.back().first;
+      Pose correction = Pose::Identity();
+      for (const auto& [id, pose] : solved) {
+        if (id == last) correction = pose * snapshot.back().second.inverse();
+      }
+      std::vector<std::pair<KeyframeId, Pose>> all = solved;
+      for (const auto& [id, pose] : s.store->Poses()) {
+        if (last < id) all.emplace_back(id, correction * pose);
+      }
+      s.store->SetPoses(all);
+    };
 
     // An accepted loop: the query keyframe observes the match keyframe's landmarks (the
     // verification's inlier pairs), a pose graph moves every keyframe, landmarks follow the
@@ -661,7 +685,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         const auto cit = correction.find(it->second.front());
         if (cit != correction.end()) p = cit->second * p;
       }
-      s.store->SetPoses(moved);
+      write_back(moved, before);
       ++c.loops_accepted;
       Log().info(
           "run: loop closed: keyframe {} -> {} ({} inliers, {} landmark observations "
@@ -674,10 +698,13 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       std::size_t new_keyframes = final ? 0 : 1;
       std::optional<tracking::LoopCandidate> loop;
       auto absorb = [&](const BaRequest& r) {
-        for (const auto& [id, p] : r.new_landmarks) landmarks[id.value()] = p;
-        if (detector && r.keyframe.valid()) {
+        if (!r.keyframe.valid()) return;
+        KeyframeInfo info = s.store->Info(r.keyframe);
+        // The landmarks were placed at the keyframe's insertion pose; it may have moved since.
+        const Pose moved_since = info.T_w_c * info.T_w_c_initial.inverse();
+        for (const auto& [id, p] : r.new_landmarks) landmarks[id.value()] = moved_since * p;
+        if (detector) {
           const auto t0 = Clock::now();
-          KeyframeInfo info = s.store->Info(r.keyframe);
           std::optional<tracking::LoopCandidate> found =
               detector->Process(r.keyframe, info.features);
           s.ba_times.Add("loop_detection", MsSince(t0));
@@ -761,7 +788,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         const auto& kf = problem.keyframes[k];
         if (!kf.fixed) updated.emplace_back(kf.id, kf.T_w_c);
       }
-      s.store->SetPoses(updated);
+      write_back(updated, poses);
       for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
       if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
     }
