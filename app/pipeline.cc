@@ -582,8 +582,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
     const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
 
-    // Writes solved poses back. Keyframes added after the snapshot chain from its newest keyframe
-    // by odometry: they move with that keyframe's correction, under pose_mutex.
+    // Writes a loop closure's poses back. Keyframes added after the snapshot chain from its newest
+    // keyframe by odometry: they move with that keyframe's correction, under pose_mutex. Local
+    // BA results are written without this: the newest keyframe is the least constrained one, and
+    // passing its correction on fed back into the next solves (a 500-frame walk diverged by
+    // 160 m; without it the BA tracks the odometry within 3 m).
     auto write_back = [&](const std::vector<std::pair<KeyframeId, Pose>>& solved,
                           const std::vector<std::pair<KeyframeId, Pose>>& snapshot) {
       std::lock_guard<std::mutex> lock(s.pose_mutex);
@@ -782,13 +785,31 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       if (result.summary.termination == optimization::SolveTermination::kAborted) ++c.ba_aborted;
       if (!result.summary.usable) continue;
-      ++c.ba_usable;
       std::vector<std::pair<KeyframeId, Pose>> updated;
-      for (std::size_t k = 0; k < problem.keyframes.size(); ++k) {
-        const auto& kf = problem.keyframes[k];
-        if (!kf.fixed) updated.emplace_back(kf.id, kf.T_w_c);
+      double moved_m = 0.0, moved_deg = 0.0;
+      {
+        std::unordered_map<std::int64_t, Pose> before;
+        for (const auto& [id, pose] : poses) before[id.value()] = pose;
+        for (std::size_t k = 0; k < problem.keyframes.size(); ++k) {
+          const auto& kf = problem.keyframes[k];
+          if (kf.fixed) continue;
+          updated.emplace_back(kf.id, kf.T_w_c);
+          const Pose& b = before.at(kf.id.value());
+          moved_m = std::max(moved_m, (kf.T_w_c.translation() - b.translation()).norm());
+          moved_deg = std::max(moved_deg, MovedDeg(b, kf.T_w_c));
+        }
       }
-      write_back(updated, poses);
+      // A solve that moved a keyframe implausibly far (a diverged problem, seen once as a 44 km
+      // jump on a 5000-frame walk) is not written back.
+      const double max_m = do_global ? o.ba.max_global_correction_m : o.ba.max_local_correction_m;
+      if (!(moved_m <= max_m) || !(moved_deg <= o.ba.max_correction_deg)) {
+        ++c.ba_implausible;
+        Log().warn("run: {} BA moved a keyframe {:.2f} m / {:.2f} deg: not written back",
+                   do_global ? "global" : "local", moved_m, moved_deg);
+        continue;
+      }
+      ++c.ba_usable;
+      s.store->SetPoses(updated);
       for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
       if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
     }
@@ -933,6 +954,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   c.ba_runs = s.ba_counters.ba_runs;
   c.ba_usable = s.ba_counters.ba_usable;
   c.ba_aborted = s.ba_counters.ba_aborted;
+  c.ba_implausible = s.ba_counters.ba_implausible;
   c.global_ba_runs = s.ba_counters.global_ba_runs;
   c.loops_accepted = s.ba_counters.loops_accepted;
   c.loops_rejected = s.ba_counters.loops_rejected;

@@ -59,6 +59,11 @@ struct BaThreadOptions {
   /// A global BA after the last frame, before the final refresh.
   bool global_at_end = true;
   optimization::BaOptions global;
+  /// A solve that moves a keyframe more than this is not written back (a diverged problem): local
+  /// BA, global BA (after the pose graph of a loop has moved the keyframes), metres; degrees.
+  double max_local_correction_m = 2.0;
+  double max_global_correction_m = 20.0;
+  double max_correction_deg = 10.0;
   void Check() const;
 };
 
@@ -135,6 +140,7 @@ struct PipelineCounters {
   std::size_t ba_runs = 0;
   std::size_t ba_usable = 0;
   std::size_t ba_aborted = 0;
+  std::size_t ba_implausible = 0;  ///< usable solves not written back: a keyframe moved too far
   std::size_t global_ba_runs = 0;
   std::size_t loops_accepted = 0;
   std::size_t loops_rejected = 0;

@@ -293,6 +293,7 @@ int RunRun(const RunArgs& args) {
   report["ba_runs"] = c.ba_runs;
   report["ba_usable"] = c.ba_usable;
   report["ba_aborted"] = c.ba_aborted;
+  report["ba_implausible"] = c.ba_implausible;
   report["global_ba_runs"] = c.global_ba_runs;
   report["loops_accepted"] = c.loops_accepted;
   report["loops_rejected"] = c.loops_rejected;
