@@ -119,7 +119,6 @@ struct RefreshedGrid {
   std::unique_ptr<mapping::TsdfGrid> grid;
   std::vector<std::pair<KeyframeId, Pose>> poses;  ///< the snapshot it was built with
   std::size_t last_keyframe_index = 0;  ///< frame index of the snapshot's newest keyframe
-  std::uint64_t version = 0;
 };
 
 /// A frame fused into the primary grid, kept for the replay into a secondary.
@@ -197,8 +196,7 @@ struct Pipeline::State {
   std::atomic<bool> ba_running{false}, refresh_running{false};
 
   // Written by one thread each, read after the joins.
-  PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters,
-      refresh_counters;
+  PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters;
   StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times;
   std::vector<FrameRecord> records;            ///< mapping thread
   std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
@@ -826,7 +824,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         mapping::MakeIntegrator(o.integrator, o.integrator_options);
     std::unordered_map<std::int64_t, Pose> fused_with;  // pose each keyframe was fused with
     std::unordered_map<std::int64_t, std::size_t> frame_index;
-    PipelineCounters& c = s.refresh_counters;
     while (std::optional<RefreshRequest> request = s.refresh_requests.Pop()) {
       bool final = request->final;
       while (std::optional<RefreshRequest> more = s.refresh_requests.TryPop()) {
@@ -834,10 +831,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       if (final && !o.refresh.at_end) break;
       std::vector<std::pair<KeyframeId, Pose>> poses;
-      std::uint64_t version = 0;
       {
         std::lock_guard<std::mutex> lock(s.floor_mutex);
-        poses = s.store->Poses(&version);
+        poses = s.store->Poses();
         if (poses.empty()) continue;
         for (const auto& [id, pose] : poses) {
           if (!fused_with.count(id.value())) {
@@ -874,7 +870,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       refreshed.grid = std::move(grid);
       refreshed.poses = poses;
       refreshed.last_keyframe_index = frame_index.at(poses.back().first.value());
-      refreshed.version = version;
       std::unique_lock<std::mutex> lock(s.slot_mutex);
       s.slot = std::move(refreshed);
       s.slot_cv.notify_all();
@@ -886,7 +881,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     std::lock_guard<std::mutex> lock(s.slot_mutex);
     s.refresh_done = true;
     s.slot_cv.notify_all();
-    (void)c;
   };
 
   std::vector<std::thread> threads;
