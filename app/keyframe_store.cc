@@ -29,15 +29,15 @@ namespace {
 
 // File formats (native byte order: little-endian on the supported x86-64). Both end with the
 // 64-bit FNV-1a hash of every byte before it.
-//   image record (spill file and checkpoint kf_<id>.bin):
-//     "DGKI" u32 version | i64 id | f64 depth quantum m | i32 depth rows, cols | i32 colour rows,
-//     cols | u64 n + n bytes depth PNG | u64 n + n bytes colour PNG | u64 hash
+//   image record (spill file and checkpoint img_<sequence>.bin):
+//     "DGKI" u32 version | i64 sequence | f64 depth quantum m | i32 depth rows, cols | i32 colour
+//     rows, cols | u64 n + n bytes depth PNG | u64 n + n bytes colour PNG | u64 hash
 //   checkpoint manifest store.bin:
 //     "DGKS" u32 version | u64 pose version | u64 count | count keyframe entries (WriteInfo) |
-//     u64 hash
+//     u64 count | count fused-frame entries (WriteFusedInfo) | u64 hash
 constexpr char kRecordMagic[4] = {'D', 'G', 'K', 'I'};
 constexpr char kManifestMagic[4] = {'D', 'G', 'K', 'S'};
-constexpr std::uint32_t kFormatVersion = 1;
+constexpr std::uint32_t kFormatVersion = 2;
 constexpr double kBytesPerMb = 1024.0 * 1024.0;
 constexpr double kMaxDepthValue = 65535.0;  // uint16; 0 means invalid
 constexpr const char* kCurrentFile = "CURRENT";
@@ -179,7 +179,9 @@ void WriteBytes(const std::string& path, const std::string& bytes) {
       /*binary=*/true);
 }
 
-std::string RecordFileName(KeyframeId id) { return "kf_" + std::to_string(id.value()) + ".bin"; }
+std::string RecordFileName(std::size_t sequence) {
+  return "img_" + std::to_string(sequence) + ".bin";
+}
 
 std::vector<uchar> EncodePng(const cv::Mat& image, int level) {
   std::vector<uchar> png;
@@ -217,7 +219,7 @@ cv::Mat QuantizeDepth(const cv::Mat& depth, double min_quantum_m, double* quantu
   return raw;
 }
 
-std::string EncodeRecord(KeyframeId id, const KeyframeImages& images,
+std::string EncodeRecord(std::size_t sequence, const KeyframeImages& images,
                          const KeyframeStoreOptions& options, double* quantum_m) {
   *quantum_m = 0.0;
   std::vector<uchar> depth_png, color_png;
@@ -228,7 +230,7 @@ std::string EncodeRecord(KeyframeId id, const KeyframeImages& images,
   if (!images.color.empty()) color_png = EncodePng(images.color, options.png_compression_level);
   Writer w;
   w.Magic(kRecordMagic);
-  w.Pod<std::int64_t>(id.value());
+  w.Pod<std::int64_t>(static_cast<std::int64_t>(sequence));
   w.Pod(*quantum_m);
   w.Pod<std::int32_t>(images.depth.rows);
   w.Pod<std::int32_t>(images.depth.cols);
@@ -237,6 +239,16 @@ std::string EncodeRecord(KeyframeId id, const KeyframeImages& images,
   w.Bytes(depth_png.data(), depth_png.size());
   w.Bytes(color_png.data(), color_png.size());
   return w.Finish();
+}
+
+/// Reads the magic and the sequence number of an image record (the hash is already checked).
+void VerifyRecordHeader(Reader* r, std::size_t sequence) {
+  r->Magic(kRecordMagic, "image record");
+  const auto stored = r->Pod<std::int64_t>();
+  if (stored != static_cast<std::int64_t>(sequence)) {
+    r->Fail("holds fused frame " + std::to_string(stored) + ", expected " +
+            std::to_string(sequence));
+  }
 }
 
 cv::Mat DecodePng(std::pair<const char*, std::size_t> png, int type, int rows, int cols,
@@ -261,14 +273,10 @@ cv::Mat DecodePng(std::pair<const char*, std::size_t> png, int type, int rows, i
 }
 
 /// Parses and decodes an image record; `file` names it in errors.
-KeyframeImages DecodeRecord(const std::string& record, KeyframeId id, const std::string& file) {
+KeyframeImages DecodeRecord(const std::string& record, std::size_t sequence,
+                            const std::string& file) {
   Reader r(record, file);
-  r.Magic(kRecordMagic, "keyframe image record");
-  const auto stored_id = r.Pod<std::int64_t>();
-  if (stored_id != id.value()) {
-    r.Fail("holds keyframe " + std::to_string(stored_id) + ", expected " +
-           std::to_string(id.value()));
-  }
+  VerifyRecordHeader(&r, sequence);
   const auto quantum_m = r.Pod<double>();
   const auto depth_rows = r.Pod<std::int32_t>(), depth_cols = r.Pod<std::int32_t>();
   const auto color_rows = r.Pod<std::int32_t>(), color_cols = r.Pod<std::int32_t>();
@@ -294,14 +302,9 @@ KeyframeImages DecodeRecord(const std::string& record, KeyframeId id, const std:
 }
 
 /// Checks the record's header and hash without decoding the PNGs.
-void VerifyRecord(const std::string& record, KeyframeId id, const std::string& file) {
+void VerifyRecord(const std::string& record, std::size_t sequence, const std::string& file) {
   Reader r(record, file);
-  r.Magic(kRecordMagic, "keyframe image record");
-  const auto stored_id = r.Pod<std::int64_t>();
-  if (stored_id != id.value()) {
-    r.Fail("holds keyframe " + std::to_string(stored_id) + ", expected " +
-           std::to_string(id.value()));
-  }
+  VerifyRecordHeader(&r, sequence);
 }
 
 KeyframeInfo DeepCopy(const KeyframeInfo& info) {
@@ -319,8 +322,7 @@ void WriteInfo(const KeyframeInfo& info, Writer* w) {
   w->Pod<std::uint64_t>(info.pose_version);
   for (int i = 0; i < 36; ++i) w->Pod(info.covariance.data()[i]);
   w->Pod<std::uint8_t>(info.covariance_ok ? 1 : 0);
-  w->Pod(info.depth_quantum_m);
-  w->Pod<std::uint64_t>(info.image_bytes);
+  w->Pod<std::uint64_t>(info.sequence);
   w->Pod<std::uint64_t>(info.observations.size());
   for (const auto& o : info.observations) {
     w->Pod<std::int64_t>(o.keyframe.value());
@@ -364,8 +366,7 @@ KeyframeInfo ReadInfo(Reader* r) {
   info.pose_version = r->Pod<std::uint64_t>();
   for (int i = 0; i < 36; ++i) info.covariance.data()[i] = r->Pod<double>();
   info.covariance_ok = r->Pod<std::uint8_t>() != 0;
-  info.depth_quantum_m = r->Pod<double>();
-  info.image_bytes = r->Pod<std::uint64_t>();
+  info.sequence = r->Pod<std::uint64_t>();
   info.observations.resize(r->Count(48));
   for (auto& o : info.observations) {
     o.keyframe = KeyframeId(r->Pod<std::int64_t>());
@@ -410,6 +411,31 @@ KeyframeInfo ReadInfo(Reader* r) {
   return info;
 }
 
+void WriteFusedInfo(const FusedFrameInfo& info, Writer* w) {
+  w->Pod<std::uint64_t>(info.sequence);
+  w->Pod<std::int64_t>(info.frame.value());
+  w->Pod<std::int64_t>(info.t_ns);
+  w->Pod<std::int64_t>(info.reference.value());
+  w->Pod<std::uint8_t>(info.is_keyframe ? 1 : 0);
+  w->Pose12(info.T_ref_c);
+  w->Pod(info.depth_quantum_m);
+  w->Pod<std::uint64_t>(info.image_bytes);
+}
+
+FusedFrameInfo ReadFusedInfo(Reader* r) {
+  FusedFrameInfo info;
+  info.sequence = r->Pod<std::uint64_t>();
+  info.frame = FrameId(r->Pod<std::int64_t>());
+  info.t_ns = r->Pod<std::int64_t>();
+  info.reference = KeyframeId(r->Pod<std::int64_t>());
+  info.is_keyframe = r->Pod<std::uint8_t>() != 0;
+  info.T_ref_c = r->Pose12();
+  info.depth_quantum_m = r->Pod<double>();
+  info.image_bytes = r->Pod<std::uint64_t>();
+  return info;
+}
+constexpr std::size_t kFusedInfoBytes = 8 * 4 + 1 + 8 * 12 + 8 * 2;
+
 /// The folder of this store's spill files: unique per process and store.
 std::string MakeSpillFolder(const std::string& spill_dir) {
   static std::atomic<unsigned long> counter{0};
@@ -451,15 +477,30 @@ void KeyframeStoreOptions::Check() const {
 namespace {
 
 struct Entry {
-  KeyframeInfo info;                          // info.spilled: images only in the spill file
+  KeyframeInfo info;  // images: items[info.sequence]; the image fields are filled on copy
+};
+
+struct ImageItem {
+  FusedFrameInfo info;                        // info.spilled: images only in the spill file
   std::shared_ptr<const std::string> record;  // the image record; null when spilled
   bool spill_pending = false;                 // chosen for spilling, file being written
 };
 
 struct SpillJob {
-  KeyframeId id;
+  std::size_t sequence = 0;
   std::shared_ptr<const std::string> record;
 };
+
+void CheckImages(const KeyframeImages& images, const char* method) {
+  if (!images.depth.empty() && images.depth.type() != CV_32FC1) {
+    throw std::invalid_argument(std::string("KeyframeStore::") + method +
+                                ": depth must be CV_32FC1 metres");
+  }
+  if (!images.color.empty() && images.color.type() != CV_8UC3) {
+    throw std::invalid_argument(std::string("KeyframeStore::") + method +
+                                ": colour must be CV_8UC3 or empty");
+  }
+}
 
 }  // namespace
 
@@ -467,8 +508,9 @@ struct KeyframeStore::State {
   KeyframeStoreOptions options;
   std::string spill_folder;  // "" when never spilling
 
-  mutable std::mutex mutex;    // guards everything below
-  std::vector<Entry> entries;  // increasing id
+  mutable std::mutex mutex;      // guards everything below
+  std::vector<Entry> entries;    // increasing id
+  std::vector<ImageItem> items;  // fusion order; items[i].info.sequence == i
   std::uint64_t pose_version = 0;
   std::size_t memory_bytes = 0;   // records in memory, spill-pending ones included
   std::size_t pending_bytes = 0;  // part of memory_bytes being spilled
@@ -489,8 +531,26 @@ struct KeyframeStore::State {
     return *it;
   }
   Entry& Find(KeyframeId id) { return const_cast<Entry&>(std::as_const(*this).Find(id)); }
+  const ImageItem& Item(std::size_t sequence) const {
+    if (sequence >= items.size()) {
+      throw std::out_of_range("KeyframeStore: unknown fused frame " + std::to_string(sequence));
+    }
+    return items[sequence];
+  }
 
-  std::string SpillPath(KeyframeId id) const { return spill_folder + "/" + RecordFileName(id); }
+  // Under `mutex`: a deep copy with the image fields of its item.
+  KeyframeInfo Describe(const Entry& e) const {
+    KeyframeInfo copy = DeepCopy(e.info);
+    const FusedFrameInfo& image = items[e.info.sequence].info;
+    copy.depth_quantum_m = image.depth_quantum_m;
+    copy.image_bytes = image.image_bytes;
+    copy.spilled = image.spilled;
+    return copy;
+  }
+
+  std::string SpillPath(std::size_t sequence) const {
+    return spill_folder + "/" + RecordFileName(sequence);
+  }
 
   // Under `mutex`: marks the oldest in-memory records for spilling until the memory left after the
   // pending spills is within the budget.
@@ -499,13 +559,13 @@ struct KeyframeStore::State {
     if (spill_folder.empty()) return jobs;
     const double budget_bytes = options.memory_budget_mb * kBytesPerMb;
     std::size_t remaining = memory_bytes - pending_bytes;
-    for (auto& e : entries) {
+    for (auto& item : items) {
       if (static_cast<double>(remaining) <= budget_bytes) break;
-      if (!e.record || e.spill_pending) continue;
-      e.spill_pending = true;
-      pending_bytes += e.record->size();
-      remaining -= e.record->size();
-      jobs.push_back({e.info.id, e.record});
+      if (!item.record || item.spill_pending) continue;
+      item.spill_pending = true;
+      pending_bytes += item.record->size();
+      remaining -= item.record->size();
+      jobs.push_back({item.info.sequence, item.record});
     }
     return jobs;
   }
@@ -518,19 +578,19 @@ struct KeyframeStore::State {
       bool written = false;
       if (!error) {
         try {
-          WriteBytes(SpillPath(job.id), *job.record);
+          WriteBytes(SpillPath(job.sequence), *job.record);
           written = true;
         } catch (...) {
           error = std::current_exception();
         }
       }
       std::lock_guard<std::mutex> lock(mutex);
-      Entry& e = Find(job.id);
-      e.spill_pending = false;
+      ImageItem& item = items[job.sequence];
+      item.spill_pending = false;
       pending_bytes -= job.record->size();
       if (written) {
-        e.record.reset();
-        e.info.spilled = true;
+        item.record.reset();
+        item.info.spilled = true;
         memory_bytes -= job.record->size();
         spilled_bytes += job.record->size();
         ++spill_writes;
@@ -539,22 +599,75 @@ struct KeyframeStore::State {
     if (error) std::rethrow_exception(error);
   }
 
-  // Inserts a complete entry (ids checked), then spills as needed.
-  void Insert(Entry entry) {
-    std::vector<SpillJob> jobs;
+  // Under `mutex`: the next sequence number's item (the record is counted in memory).
+  void AppendItem(ImageItem item) {
+    item.info.sequence = items.size();
+    memory_bytes += item.record->size();
+    items.push_back(std::move(item));
+  }
+
+  // Under `mutex`. Throws std::invalid_argument when `id` would not be the newest keyframe.
+  void CheckNewId(KeyframeId id) const {
+    if (!entries.empty() && !(entries.back().info.id < id)) {
+      throw std::invalid_argument("KeyframeStore::Add: keyframe id " + std::to_string(id.value()) +
+                                  " is not greater than the last stored id " +
+                                  std::to_string(entries.back().info.id.value()));
+    }
+  }
+
+  // The record of one fused frame, read from the spill file when spilled; `file` names it.
+  std::shared_ptr<const std::string> Record(std::size_t sequence, std::string* file) const {
+    std::shared_ptr<const std::string> record;
     {
       std::lock_guard<std::mutex> lock(mutex);
-      if (!entries.empty() && !(entries.back().info.id < entry.info.id)) {
-        throw std::invalid_argument("KeyframeStore::Add: keyframe id " +
-                                    std::to_string(entry.info.id.value()) +
-                                    " is not greater than the last stored id " +
-                                    std::to_string(entries.back().info.id.value()));
+      record = Item(sequence).record;
+      // A spilled record's file is complete before the record is freed and stays until the
+      // store is destroyed, so it can be read without the lock.
+      if (!record) *file = SpillPath(sequence);
+    }
+    if (!record) {
+      record = std::make_shared<const std::string>(ReadFileBytes(*file));
+      std::lock_guard<std::mutex> lock(mutex);
+      ++spill_reads;
+    } else {
+      *file = "fused frame " + std::to_string(sequence) + " (in memory)";
+    }
+    return record;
+  }
+
+  // Compresses `images` (outside the lock), appends the item under the next sequence number with
+  // the keyframe `entry` (null for a frame that is not a keyframe), then spills while over
+  // budget. The record holds its sequence number: when a concurrent Append took the number during
+  // the compression, it is compressed again under the new one. Throws as Add / AddFrame document.
+  std::size_t Append(ImageItem item, const KeyframeImages& images, Entry* entry) {
+    std::size_t sequence = 0;
+    std::vector<SpillJob> jobs;
+    for (;;) {
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        // Checked first, before the costly compression, and again at the insertion.
+        if (entry != nullptr) {
+          CheckNewId(entry->info.id);
+        } else {
+          Find(item.info.reference);  // throws std::out_of_range for an unknown keyframe
+        }
+        if (item.record && items.size() == sequence) {
+          item.info.image_bytes = item.record->size();
+          AppendItem(std::move(item));
+          if (entry != nullptr) {
+            entry->info.sequence = sequence;
+            entries.push_back(std::move(*entry));
+          }
+          jobs = PickSpills();
+          break;
+        }
+        sequence = items.size();
       }
-      memory_bytes += entry.record->size();
-      entries.push_back(std::move(entry));
-      jobs = PickSpills();
+      item.record = std::make_shared<const std::string>(
+          EncodeRecord(sequence, images, options, &item.info.depth_quantum_m));
     }
     WriteSpills(jobs);
+    return sequence;
   }
 };
 
@@ -591,12 +704,7 @@ const KeyframeStoreOptions& KeyframeStore::options() const { return state_->opti
 
 void KeyframeStore::Add(Keyframe kf) {
   if (!kf.id.valid()) throw std::invalid_argument("KeyframeStore::Add: invalid keyframe id");
-  if (!kf.images.depth.empty() && kf.images.depth.type() != CV_32FC1) {
-    throw std::invalid_argument("KeyframeStore::Add: depth must be CV_32FC1 metres");
-  }
-  if (!kf.images.color.empty() && kf.images.color.type() != CV_8UC3) {
-    throw std::invalid_argument("KeyframeStore::Add: colour must be CV_8UC3 or empty");
-  }
+  CheckImages(kf.images, "Add");
   if (kf.features.descriptors.rows != 0 &&
       static_cast<std::size_t>(kf.features.descriptors.rows) != kf.features.keypoints.size()) {
     throw std::invalid_argument("KeyframeStore::Add: one descriptor row per keypoint expected");
@@ -608,16 +716,6 @@ void KeyframeStore::Add(Keyframe kf) {
       throw std::invalid_argument("KeyframeStore::Add: observation of keyframe " +
                                   std::to_string(o.keyframe.value()) + " in keyframe " +
                                   std::to_string(kf.id.value()));
-    }
-  }
-  {
-    // Fail early, before the costly compression; Insert checks again under the same lock.
-    std::lock_guard<std::mutex> lock(state_->mutex);
-    if (!state_->entries.empty() && !(state_->entries.back().info.id < kf.id)) {
-      throw std::invalid_argument("KeyframeStore::Add: keyframe id " +
-                                  std::to_string(kf.id.value()) +
-                                  " is not greater than the last stored id " +
-                                  std::to_string(state_->entries.back().info.id.value()));
     }
   }
   Entry entry;
@@ -632,15 +730,33 @@ void KeyframeStore::Add(Keyframe kf) {
   info.observations = std::move(kf.observations);
   info.features = std::move(kf.features);
   info.features.descriptors = info.features.descriptors.clone();  // the caller may reuse its Mat
-  entry.record = std::make_shared<const std::string>(
-      EncodeRecord(kf.id, kf.images, state_->options, &info.depth_quantum_m));
-  info.image_bytes = entry.record->size();
-  state_->Insert(std::move(entry));
+  ImageItem item;
+  item.info.frame = kf.frame;
+  item.info.t_ns = kf.t_ns;
+  item.info.reference = kf.id;
+  item.info.is_keyframe = true;
+  state_->Append(std::move(item), kf.images, &entry);
+}
+
+std::size_t KeyframeStore::AddFrame(FrameId frame, TimeNs t_ns, KeyframeId reference,
+                                    const Pose& T_ref_c, const KeyframeImages& images) {
+  CheckImages(images, "AddFrame");
+  ImageItem item;
+  item.info.frame = frame;
+  item.info.t_ns = t_ns;
+  item.info.reference = reference;
+  item.info.T_ref_c = T_ref_c;
+  return state_->Append(std::move(item), images, nullptr);
 }
 
 std::size_t KeyframeStore::size() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   return state_->entries.size();
+}
+
+std::size_t KeyframeStore::fused_frames() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->items.size();
 }
 
 std::vector<KeyframeId> KeyframeStore::Ids() const {
@@ -653,35 +769,37 @@ std::vector<KeyframeId> KeyframeStore::Ids() const {
 
 KeyframeInfo KeyframeStore::Info(KeyframeId id) const {
   std::lock_guard<std::mutex> lock(state_->mutex);
-  return DeepCopy(state_->Find(id).info);
+  return state_->Describe(state_->Find(id));
 }
 
 std::vector<KeyframeInfo> KeyframeStore::AllInfo() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   std::vector<KeyframeInfo> infos;
   infos.reserve(state_->entries.size());
-  for (const auto& e : state_->entries) infos.push_back(DeepCopy(e.info));
+  for (const auto& e : state_->entries) infos.push_back(state_->Describe(e));
+  return infos;
+}
+
+std::vector<FusedFrameInfo> KeyframeStore::FusedFrames(std::size_t from) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<FusedFrameInfo> infos;
+  for (std::size_t i = from; i < state_->items.size(); ++i) infos.push_back(state_->items[i].info);
   return infos;
 }
 
 std::shared_ptr<const KeyframeImages> KeyframeStore::Images(KeyframeId id) const {
-  std::shared_ptr<const std::string> record;
-  std::string file;
+  std::size_t sequence = 0;
   {
     std::lock_guard<std::mutex> lock(state_->mutex);
-    record = state_->Find(id).record;
-    // A spilled record's file is complete before the record is freed and stays until the store
-    // is destroyed, so it can be read without the lock.
-    if (!record) file = state_->SpillPath(id);
+    sequence = state_->Find(id).info.sequence;
   }
-  if (!record) {
-    record = std::make_shared<const std::string>(ReadFileBytes(file));
-    std::lock_guard<std::mutex> lock(state_->mutex);
-    ++state_->spill_reads;
-  } else {
-    file = "keyframe " + std::to_string(id.value()) + " (in memory)";
-  }
-  return std::make_shared<const KeyframeImages>(DecodeRecord(*record, id, file));
+  return FusedImages(sequence);
+}
+
+std::shared_ptr<const KeyframeImages> KeyframeStore::FusedImages(std::size_t sequence) const {
+  std::string file;
+  const std::shared_ptr<const std::string> record = state_->Record(sequence, &file);
+  return std::make_shared<const KeyframeImages>(DecodeRecord(*record, sequence, file));
 }
 
 Pose KeyframeStore::T_w_c(KeyframeId id) const {
@@ -728,8 +846,9 @@ KeyframeStore::Stats KeyframeStore::stats() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   Stats s;
   s.keyframes = state_->entries.size();
-  for (const auto& e : state_->entries) {
-    if (e.record) {
+  s.fused_frames = state_->items.size();
+  for (const auto& item : state_->items) {
+    if (item.record) {
       ++s.in_memory;
     } else {
       ++s.spilled;
@@ -744,19 +863,22 @@ KeyframeStore::Stats KeyframeStore::stats() const {
 
 void KeyframeStore::Save(const std::string& dir) const {
   std::lock_guard<std::mutex> save_lock(state_->save_mutex);
-  struct Item {
-    KeyframeInfo info;
-    std::shared_ptr<const std::string> record;
+  struct Record {
+    std::shared_ptr<const std::string> bytes;  // null: copy spill_file
     std::string spill_file;
   };
-  std::vector<Item> items;
+  std::vector<KeyframeInfo> keyframes;
+  std::vector<FusedFrameInfo> fused;
+  std::vector<Record> records;
   std::uint64_t pose_version = 0;
   {
     std::lock_guard<std::mutex> lock(state_->mutex);
-    items.reserve(state_->entries.size());
-    for (const auto& e : state_->entries) {
-      items.push_back(
-          {DeepCopy(e.info), e.record, e.record ? std::string() : state_->SpillPath(e.info.id)});
+    keyframes.reserve(state_->entries.size());
+    for (const auto& e : state_->entries) keyframes.push_back(DeepCopy(e.info));
+    for (const auto& item : state_->items) {
+      fused.push_back(item.info);
+      records.push_back(
+          {item.record, item.record ? std::string() : state_->SpillPath(item.info.sequence)});
     }
     pose_version = state_->pose_version;
   }
@@ -771,16 +893,19 @@ void KeyframeStore::Save(const std::string& dir) const {
   Writer manifest;
   manifest.Magic(kManifestMagic);
   manifest.Pod<std::uint64_t>(pose_version);
-  manifest.Pod<std::uint64_t>(items.size());
-  for (const auto& item : items) {
-    if (item.record) {
-      WriteBytes(tmp + "/" + RecordFileName(item.info.id), *item.record);
+  manifest.Pod<std::uint64_t>(keyframes.size());
+  for (const auto& info : keyframes) WriteInfo(info, &manifest);
+  manifest.Pod<std::uint64_t>(fused.size());
+  for (std::size_t i = 0; i < fused.size(); ++i) {
+    const std::string file = tmp + "/" + RecordFileName(i);
+    if (records[i].bytes) {
+      WriteBytes(file, *records[i].bytes);
     } else {
-      const std::string bytes = ReadFileBytes(item.spill_file);
-      VerifyRecord(bytes, item.info.id, item.spill_file);
-      WriteBytes(tmp + "/" + RecordFileName(item.info.id), bytes);
+      const std::string bytes = ReadFileBytes(records[i].spill_file);
+      VerifyRecord(bytes, i, records[i].spill_file);
+      WriteBytes(file, bytes);
     }
-    WriteInfo(item.info, &manifest);
+    WriteFusedInfo(fused[i], &manifest);
   }
   WriteBytes(tmp + "/" + kManifestFile, manifest.Finish());
 
@@ -821,8 +946,8 @@ KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOpt
   Reader r(manifest, manifest_file);
   r.Magic(kManifestMagic, "keyframe store checkpoint");
   const auto pose_version = r.Pod<std::uint64_t>();
-  const std::size_t count = r.Count(8 * 3 + 8 * 24);
   State& state = *store.state_;
+  const std::size_t count = r.Count(8 * 3 + 8 * 24);
   for (std::size_t i = 0; i < count; ++i) {
     Entry entry;
     entry.info = ReadInfo(&r);
@@ -832,16 +957,44 @@ KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOpt
              std::to_string(entry.info.id.value()));
     }
     if (entry.info.pose_version > pose_version) r.Fail("keyframe pose version above the store's");
-    const std::string record_file = folder + "/" + RecordFileName(entry.info.id);
+    state.entries.push_back(std::move(entry));
+  }
+  const std::size_t fused_count = r.Count(kFusedInfoBytes);
+  for (std::size_t i = 0; i < fused_count; ++i) {
+    ImageItem item;
+    item.info = ReadFusedInfo(&r);
+    if (item.info.sequence != i) r.Fail("fused frame " + std::to_string(i) + " out of order");
+    try {
+      std::lock_guard<std::mutex> lock(state.mutex);
+      const Entry& reference = state.Find(item.info.reference);
+      if (item.info.is_keyframe && reference.info.sequence != i) {
+        r.Fail("keyframe " + std::to_string(item.info.reference.value()) +
+               " does not name fused frame " + std::to_string(i));
+      }
+    } catch (const std::out_of_range&) {
+      r.Fail("fused frame " + std::to_string(i) + " refers to an unknown keyframe");
+    }
+    const std::string record_file = folder + "/" + RecordFileName(i);
     auto record = std::make_shared<const std::string>(ReadFileBytes(record_file));
-    if (record->size() != entry.info.image_bytes) {
+    if (record->size() != item.info.image_bytes) {
       throw InputError(record_file, std::to_string(record->size()) +
                                         " bytes, the checkpoint says " +
-                                        std::to_string(entry.info.image_bytes));
+                                        std::to_string(item.info.image_bytes));
     }
-    VerifyRecord(*record, entry.info.id, record_file);
-    entry.record = std::move(record);
-    state.Insert(std::move(entry));  // spills as it goes: the budget holds while loading
+    VerifyRecord(*record, i, record_file);
+    item.record = std::move(record);
+    std::vector<SpillJob> jobs;
+    {
+      std::lock_guard<std::mutex> lock(state.mutex);
+      state.AppendItem(std::move(item));
+      jobs = state.PickSpills();  // the budget holds while loading
+    }
+    state.WriteSpills(jobs);
+  }
+  for (const Entry& e : state.entries) {
+    if (e.info.sequence >= state.items.size() || !state.items[e.info.sequence].info.is_keyframe) {
+      r.Fail("keyframe " + std::to_string(e.info.id.value()) + " has no images");
+    }
   }
   r.ExpectEnd();
   state.pose_version = pose_version;

@@ -1,9 +1,12 @@
 #pragma once
 // The keyframe store (DESIGN.md "One frame's path" step 4, docs/architecture.md "Keyframe
-// store"): every keyframe's depth, colour, pose, pose covariance, BA observations and features.
-// The mapping thread adds keyframes; the bundle-adjustment thread reads observations and poses and
-// writes corrected poses back (SetPoses, SetCovariance); the refresh thread re-fuses the stored
-// depth with the corrected poses (Images, Poses).
+// store"): every keyframe's depth, colour, pose, pose covariance, BA observations and features,
+// and the images of every other fused frame tied to its reference keyframe (issue 6: every frame
+// read is in the refreshed map). The mapping thread adds keyframes (Add) and frames (AddFrame);
+// the bundle-adjustment thread reads observations and poses and writes corrected poses back
+// (SetPoses, SetCovariance); the refresh thread re-fuses the stored depth with the corrected
+// poses (FusedFrames, FusedImages, Poses). Fused frames are numbered in the order they were
+// added (their sequence), keyframes and other frames alike.
 //
 // Thread safety (by design): every public method may be called from any thread at any time,
 // except construction, destruction, move and Load. One mutex guards the state; it is held only for
@@ -14,7 +17,7 @@
 //
 // Memory: images are kept compressed (depth as a 16-bit PNG of round(z / quantum), colour as a
 // lossless PNG). When the compressed bytes in memory exceed `memory_budget_mb`, the oldest
-// keyframes' images are written to a spill file and freed; Images() reads them back. Only image
+// fused frames' images are written to a spill file and freed; Images() reads them back. Only image
 // bytes count against the budget (poses, observations and features stay in memory). Spill files
 // are a cache: they live in a folder of their own under spill_dir (one per store, so two stores
 // on the same spill_dir never collide) that the destructor removes. Save / Load are the
@@ -74,6 +77,19 @@ struct Keyframe {
   tracking::KeyframeFeatures features;                    ///< for place recognition (issue 6)
 };
 
+/// A fused frame's place in the store: a keyframe's own images, or a frame tied to a keyframe.
+struct FusedFrameInfo {
+  std::size_t sequence = 0;         ///< 0, 1, ... in the order the frames were added
+  FrameId frame;                    ///< the dataset frame
+  TimeNs t_ns = 0;                  ///< timestamp, ns
+  KeyframeId reference;             ///< the keyframe itself, or the frame's reference keyframe
+  bool is_keyframe = false;         ///< the images of keyframe `reference`
+  Pose T_ref_c = Pose::Identity();  ///< camera-to-reference (odometry); identity for a keyframe
+  double depth_quantum_m = 0.0;     ///< quantum of the stored depth, metres (0: no depth)
+  std::size_t image_bytes = 0;      ///< compressed size of the images, bytes
+  bool spilled = false;             ///< images are in a spill file, not in memory
+};
+
 /// Everything the store knows about a keyframe except its images.
 struct KeyframeInfo {
   KeyframeId id;                           ///< keyframe id
@@ -86,6 +102,7 @@ struct KeyframeInfo {
   bool covariance_ok = false;              ///< covariance is meaningful
   std::vector<optimization::BaObservation> observations;  ///< BA observations of this keyframe
   tracking::KeyframeFeatures features;                    ///< deep copy (descriptors cloned)
+  std::size_t sequence = 0;                               ///< its images' fused-frame sequence
   double depth_quantum_m = 0.0;  ///< quantum of the stored depth, metres (0: no depth)
   std::size_t image_bytes = 0;   ///< compressed size of the images, bytes
   bool spilled = false;          ///< images are in a spill file, not in memory
@@ -108,8 +125,22 @@ class KeyframeStore {
   /// unset keyframe get `id`); InputError(file) when a spill file cannot be written (the keyframe
   /// is stored, its images stay in memory).
   void Add(Keyframe kf);
+  /// Compresses and stores the images of a fused frame that is not a keyframe, tied to the stored
+  /// keyframe `reference` by the odometry pose T_ref_c (its map pose is T_w_ref T_ref_c), and
+  /// returns its sequence. Spills as Add does. Throws std::out_of_range for an unknown reference,
+  /// std::invalid_argument for a wrong image type, InputError as Add.
+  std::size_t AddFrame(FrameId frame, TimeNs t_ns, KeyframeId reference, const Pose& T_ref_c,
+                       const KeyframeImages& images);
 
+  /// Stored keyframes.
   std::size_t size() const;
+  /// Stored fused frames (keyframes included): the next sequence number.
+  std::size_t fused_frames() const;
+  /// Fused frames with sequence >= from, by sequence (one consistent snapshot).
+  std::vector<FusedFrameInfo> FusedFrames(std::size_t from = 0) const;
+  /// A fused frame's images, as Images() for a keyframe. Throws std::out_of_range for an unknown
+  /// sequence, InputError naming the spill file.
+  std::shared_ptr<const KeyframeImages> FusedImages(std::size_t sequence) const;
   /// Stored ids, increasing.
   std::vector<KeyframeId> Ids() const;
   /// Throws std::out_of_range for an unknown id.
@@ -136,8 +167,9 @@ class KeyframeStore {
 
   struct Stats {
     std::size_t keyframes = 0;     ///< stored keyframes
-    std::size_t in_memory = 0;     ///< keyframes whose compressed images are in memory
-    std::size_t spilled = 0;       ///< keyframes whose images are in spill files
+    std::size_t fused_frames = 0;  ///< stored fused frames, keyframes included
+    std::size_t in_memory = 0;     ///< fused frames whose compressed images are in memory
+    std::size_t spilled = 0;       ///< fused frames whose images are in spill files
     double memory_mb = 0.0;        ///< compressed image bytes in memory, MB (2^20 bytes)
     double spilled_mb = 0.0;       ///< compressed image bytes in spill files, MB
     std::size_t spill_reads = 0;   ///< Images() calls served from a spill file
@@ -146,11 +178,11 @@ class KeyframeStore {
   Stats stats() const;
 
   /// Checkpoint for `--resume`: writes every keyframe (images, poses, versions, covariances,
-  /// observations, features) into dir/tmp, renames it to dir/ckpt_<n>, then atomically replaces
-  /// dir/CURRENT (which names the checkpoint folder) and removes older checkpoint folders. A crash
-  /// at any point leaves the previous checkpoint readable. No fsync: a power loss may lose it.
-  /// Adds and pose updates racing with Save are either in the checkpoint or not, never half.
-  /// Throws InputError naming the file that cannot be written.
+  /// observations, features) and fused frame into dir/tmp, renames it to dir/ckpt_<n>, then
+  /// atomically replaces dir/CURRENT (which names the checkpoint folder) and removes older
+  /// checkpoint folders. A crash at any point leaves the previous checkpoint readable. No fsync: a
+  /// power loss may lose it. Adds and pose updates racing with Save are either in the checkpoint or
+  /// not, never half. Throws InputError naming the file that cannot be written.
   void Save(const std::string& dir) const;
   /// A new store with the content of the checkpoint in `dir` (see Save) and the given options
   /// (spilling follows the new budget). Throws InputError naming the file when dir/CURRENT or a

@@ -222,7 +222,7 @@ TEST(KeyframeStoreTest, SpillingKeepsMemoryUnderBudgetAndReadsBack) {
     for (const auto& entry : fs::directory_iterator(options.spill_dir)) {
       spill_folder = entry.path().string();
     }
-    EXPECT_TRUE(fs::exists(spill_folder + "/kf_0.bin"));
+    EXPECT_TRUE(fs::exists(spill_folder + "/img_0.bin"));
     for (int i = 0; i < n; ++i) {
       const KeyframeImages expected = MakeImages(i, 160, 120);
       const auto images = store.Images(KeyframeId(i));
@@ -247,7 +247,7 @@ TEST(KeyframeStoreTest, CorruptSpillFileIsAnInputErrorNamingIt) {
   ASSERT_TRUE(store.Info(KeyframeId(0)).spilled);
   std::string file;
   for (const auto& entry : fs::directory_iterator(dir.path())) {
-    file = entry.path().string() + "/kf_0.bin";
+    file = entry.path().string() + "/img_0.bin";
   }
   fs::resize_file(file, fs::file_size(file) / 2);
   try {
@@ -423,11 +423,34 @@ void FillForCheckpoint(KeyframeStore* store, int n) {
     cv::RNG rng(i);
     rng.fill(f.descriptors, cv::RNG::UNIFORM, 0, 256);
     store->Add(std::move(kf));
+    // Frames tied to the keyframe (every fused frame is kept for the refresh).
+    for (int j = 1; j <= 2; ++j) {
+      Pose T_ref_c = Pose::Identity();
+      T_ref_c.translation() = Eigen::Vector3d(0.01 * j, 0.0, 0.02 * i);
+      store->AddFrame(FrameId(10 * i + j), 1'000'000 * i + j, KeyframeId(i), T_ref_c,
+                      MakeImages(100 * i + j, 96, 72));
+    }
   }
 }
 
 void ExpectSameStore(const KeyframeStore& a, const KeyframeStore& b) {
   ASSERT_EQ(a.Ids(), b.Ids());
+  const auto fused_a = a.FusedFrames(), fused_b = b.FusedFrames();
+  ASSERT_EQ(fused_a.size(), fused_b.size());
+  for (std::size_t i = 0; i < fused_a.size(); ++i) {
+    const FusedFrameInfo &x = fused_a[i], &y = fused_b[i];
+    EXPECT_EQ(y.sequence, i);
+    EXPECT_EQ(x.frame, y.frame);
+    EXPECT_EQ(x.t_ns, y.t_ns);
+    EXPECT_EQ(x.reference, y.reference);
+    EXPECT_EQ(x.is_keyframe, y.is_keyframe);
+    EXPECT_EQ(x.T_ref_c.matrix(), y.T_ref_c.matrix());
+    EXPECT_EQ(x.depth_quantum_m, y.depth_quantum_m);
+    EXPECT_EQ(x.image_bytes, y.image_bytes);
+    const auto images_a = a.FusedImages(i), images_b = b.FusedImages(i);
+    EXPECT_EQ(CompareDepth(images_a->depth, images_b->depth).max_error_m, 0.0);
+    EXPECT_TRUE(SameColor(images_a->color, images_b->color));
+  }
   EXPECT_EQ(a.pose_version(), b.pose_version());
   const auto infos_a = a.AllInfo(), infos_b = b.AllInfo();
   for (std::size_t i = 0; i < infos_a.size(); ++i) {
@@ -558,16 +581,71 @@ TEST(KeyframeStoreTest, CorruptCheckpointIsAnInputErrorNamingTheFile) {
   EXPECT_NE(message.find("checksum"), std::string::npos) << message;
 
   store.Save(ckpt);  // ckpt_1, intact
-  const std::string record = ckpt + "/ckpt_1/kf_2.bin";
+  const std::string record = ckpt + "/ckpt_1/img_2.bin";
   fs::resize_file(record, fs::file_size(record) - 100);
   EXPECT_EQ(load_error_file(&message), record);
 
   store.Save(ckpt);  // ckpt_2
-  fs::remove(ckpt + "/ckpt_2/kf_1.bin");
-  EXPECT_EQ(load_error_file(&message), ckpt + "/ckpt_2/kf_1.bin");
+  fs::remove(ckpt + "/ckpt_2/img_1.bin");
+  EXPECT_EQ(load_error_file(&message), ckpt + "/ckpt_2/img_1.bin");
 
   test::WriteTextFile(ckpt + "/CURRENT", "../elsewhere\n");
   EXPECT_EQ(load_error_file(&message), ckpt + "/CURRENT");
+}
+
+// Frames that are not keyframes: numbered with the keyframes in the order added, tied to their
+// reference, stored and spilled like keyframe images.
+TEST(KeyframeStoreTest, FramesTiedToKeyframes) {
+  test::TempDir dir;
+  KeyframeStoreOptions options;
+  options.memory_budget_mb = 0.03;  // about three 64x48 frames
+  options.spill_dir = dir / "spill";
+  KeyframeStore store(options);
+  EXPECT_THROW(store.AddFrame(FrameId(0), 0, KeyframeId(0), Pose::Identity(), {}),
+               std::out_of_range);  // no keyframe yet
+  std::vector<KeyframeImages> added;
+  std::vector<std::int64_t> expected_reference;
+  for (int k = 0; k < 4; ++k) {
+    Keyframe kf = MakeKeyframe(k);
+    added.push_back(kf.images);
+    expected_reference.push_back(k);
+    store.Add(std::move(kf));
+    for (int j = 0; j < 3; ++j) {
+      KeyframeImages images = MakeImages(1000 + 10 * k + j, 64, 48);
+      if (j == 2) images.color = cv::Mat();  // colour is optional
+      Pose T_ref_c = Pose::Identity();
+      T_ref_c.translation().x() = 0.1 * (j + 1);
+      const std::size_t sequence =
+          store.AddFrame(FrameId(10 * k + j + 1), 5 + j, KeyframeId(k), T_ref_c, images);
+      EXPECT_EQ(sequence, added.size());
+      added.push_back(images);
+      expected_reference.push_back(k);
+    }
+  }
+  EXPECT_EQ(store.size(), 4u);
+  EXPECT_EQ(store.fused_frames(), 16u);
+  const KeyframeStore::Stats s = store.stats();
+  EXPECT_EQ(s.fused_frames, 16u);
+  EXPECT_EQ(s.in_memory + s.spilled, 16u);
+  EXPECT_GE(s.spilled, 10u);
+  const std::vector<FusedFrameInfo> fused = store.FusedFrames();
+  ASSERT_EQ(fused.size(), 16u);
+  for (std::size_t i = 0; i < fused.size(); ++i) {
+    EXPECT_EQ(fused[i].sequence, i);
+    EXPECT_EQ(fused[i].reference.value(), expected_reference[i]);
+    EXPECT_EQ(fused[i].is_keyframe, i % 4 == 0);
+    EXPECT_NEAR(fused[i].T_ref_c.translation().x(), i % 4 == 0 ? 0.0 : 0.1 * (i % 4), 1e-15);
+    const auto images = store.FusedImages(i);
+    const DepthComparison d = CompareDepth(added[i].depth, images->depth);
+    EXPECT_EQ(d.nan_mismatches, 0);
+    EXPECT_LE(d.max_error_m, 0.0005 + kFloatSlackM);
+    EXPECT_TRUE(SameColor(added[i].color, images->color));
+  }
+  EXPECT_EQ(store.Info(KeyframeId(2)).sequence, 8u);
+  EXPECT_EQ(store.FusedFrames(14).size(), 2u);
+  EXPECT_THROW(store.FusedImages(16), std::out_of_range);
+  // Keyframe ids keep increasing across frames.
+  EXPECT_THROW(store.Add(MakeKeyframe(3)), std::invalid_argument);
 }
 
 }  // namespace
