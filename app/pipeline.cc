@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
-#include <deque>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -62,9 +61,6 @@ void RefreshOptions::Check() const {
   if (!(min_rotation_deg > 0.0)) {
     throw InputError(ErrorContext{"", 0, "refresh.min_rotation_deg"}, "must be > 0");
   }
-  if (max_replay_frames < 1) {
-    throw InputError(ErrorContext{"", 0, "refresh.max_replay_frames"}, "must be >= 1");
-  }
 }
 
 void PipelineOptions::Check() const {
@@ -114,20 +110,12 @@ struct RefreshRequest {
   bool final = false;
 };
 
-/// A secondary grid built by the refresh thread, waiting for the swap.
+/// A secondary grid built by the refresh thread, offered for the swap.
 struct RefreshedGrid {
   std::unique_ptr<mapping::TsdfGrid> grid;
-  std::vector<std::pair<KeyframeId, Pose>> poses;  ///< the snapshot it was built with
-  std::size_t last_keyframe_index = 0;  ///< frame index of the snapshot's newest keyframe
-};
-
-/// A frame fused into the primary grid, kept for the replay into a secondary.
-struct ReplayFrame {
-  std::size_t index = 0;
-  KeyframeId reference;
-  Pose T_ref_c = Pose::Identity();
-  cv::Mat depth, color;
-  bool is_keyframe = false;
+  std::size_t fused_frames = 0;  ///< store sequences [0, fused_frames) are in it
+  std::size_t frames_in_grid = 0, keyframes_in_grid = 0;  ///< those with depth
+  std::size_t replayed = 0;  ///< frames added to the store after the build started
 };
 
 /// Per-frame bookkeeping for the trajectory.
@@ -177,18 +165,21 @@ struct Pipeline::State {
   /// added meanwhile): a keyframe never chains from a pose that is being replaced.
   std::mutex pose_mutex;
 
-  // The refresh thread's grid, waiting for the mapping thread's swap.
+  // The hand-over of a refreshed grid (docs/pipeline.md "Refresh and swap"), under slot_mutex.
+  // The refresh thread offers a grid in `slot` only when it holds every frame in the store
+  // (slot->fused_frames == fused_in_store); the mapping thread swaps it in at a frame boundary
+  // if that still holds, and leaves the old primary in `retired` for the refresh thread to free.
+  // A frame the mapping thread stores meanwhile raises fused_in_store; the refresh thread takes
+  // its offer back, fuses the new frames and offers again. The mapping thread never integrates
+  // for a swap: its stall is a pointer exchange.
   std::mutex slot_mutex;
   std::condition_variable slot_cv;
   std::optional<RefreshedGrid> slot;
-  bool refresh_done = false;  ///< the refresh thread has exited (under slot_mutex)
-  bool ba_done = false;       ///< the BA thread has exited (under slot_mutex)
-
-  // The replay floor: while a refresh builds from a snapshot, frames after its newest keyframe
-  // must stay in the replay buffer (under floor_mutex).
-  std::mutex floor_mutex;
-  bool refresh_in_flight = false;
-  std::size_t in_flight_last_keyframe_index = 0;
+  std::size_t fused_in_store = 0;  ///< store->fused_frames() as the mapping thread last saw it
+  std::shared_ptr<mapping::TsdfGrid> retired;  ///< the grid swapped out
+  bool swapped = false;                        ///< the offer was taken
+  bool refresh_done = false;                   ///< the refresh thread has exited (under slot_mutex)
+  bool ba_done = false;                        ///< the BA thread has exited (under slot_mutex)
 
   // Progress (any thread reads).
   std::atomic<std::size_t> frames_read{0}, frames_fused{0}, keyframes{0}, voxels{0};
@@ -364,7 +355,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     s.tracked.Close();
   };
 
-  // ---- mapping: the only writer of the primary grid; keyframes to the store; replay and swap.
+  // ---- mapping: the only writer of the primary grid; every fused frame to the store; swap.
   auto mapping_body = [&] {
     s.primary = std::make_shared<mapping::TsdfGrid>(o.grid);
     const std::unique_ptr<mapping::Integrator> integrator =
@@ -372,69 +363,53 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     DepthFilterChain filters(o.filters);
     PipelineCounters& c = s.mapping_counters;
     StageTimes& times = s.mapping_times;
-    std::unordered_map<std::int64_t, Pose> T_o_k;  // odometry pose of each keyframe
-    KeyframeId reference;                          // newest keyframe
-    std::size_t reference_index = 0;
+    std::unordered_map<std::int64_t, Pose> T_o_k;          // odometry pose of each keyframe
+    KeyframeId reference;                                  // newest keyframe
     std::map<std::int64_t, Pose> supplied_keyframe_poses;  // supplied mode: T_w_k = T_o_k
-    std::deque<ReplayFrame> replay;
     std::size_t frames_in_grid = 0, keyframes_in_grid = 0;
 
     auto T_w_k = [&](KeyframeId k) {
       return s.use_store ? s.store->T_w_c(k) : T_o_k.at(k.value());
     };
-    // Drops replay frames no future refresh can need (DESIGN.md step 7).
-    auto trim_replay = [&] {
-      std::size_t floor = reference_index;
-      {
-        std::lock_guard<std::mutex> lock(s.floor_mutex);
-        if (s.refresh_in_flight) floor = std::min(floor, s.in_flight_last_keyframe_index);
-      }
-      while (!replay.empty() && replay.front().index <= floor) replay.pop_front();
-      while (replay.size() > static_cast<std::size_t>(o.refresh.max_replay_frames)) {
-        replay.pop_front();
-        ++c.frames_not_replayed;
-      }
+    // Only the depth range the integrator uses is stored: one far stereo pixel (tiny disparity,
+    // z of kilometres) would otherwise set the store's quantum (max z / 65535) to metres and
+    // terrace every surface of the re-fusion.
+    auto storable_depth = [&](const cv::Mat& depth) {
+      if (depth.empty()) return cv::Mat();
+      const cv::Mat out_of_range =
+          (depth < o.integrator_options.min_depth_m) | (depth > o.integrator_options.max_depth_m);
+      cv::Mat stored = depth.clone();
+      stored.setTo(std::numeric_limits<float>::quiet_NaN(), out_of_range);
+      return stored;
     };
-    // At a frame boundary: take a refreshed grid, replay, swap.
-    auto swap_if_ready = [&] {
-      std::optional<RefreshedGrid> refreshed;
+    // After a frame went into the store: tells the refresh thread (its offer may be stale now).
+    auto publish_store_size = [&] {
       {
         std::lock_guard<std::mutex> lock(s.slot_mutex);
-        if (!s.slot) return;
-        refreshed = std::move(s.slot);
-        s.slot.reset();
+        s.fused_in_store = s.store->fused_frames();
       }
+      s.slot_cv.notify_all();
+    };
+    // At a frame boundary: swap in a refreshed grid that holds every stored frame.
+    auto swap_if_ready = [&] {
       const auto t0 = Clock::now();
-      std::size_t replayed = 0, replayed_keyframes = 0;
-      for (const ReplayFrame& f : replay) {
-        if (f.index <= refreshed->last_keyframe_index) continue;
-        const Pose T_w_c = T_w_k(f.reference) * f.T_ref_c;
-        const auto t1 = Clock::now();
-        integrator->Integrate(f.depth, s.camera, T_w_c, refreshed->grid.get(), f.color);
-        times.Add("replay", MsSince(t1));
-        ++replayed;
-        if (f.is_keyframe) ++replayed_keyframes;
-      }
-      s.primary = std::shared_ptr<mapping::TsdfGrid>(std::move(refreshed->grid));
-      // The secondary holds the snapshot's keyframes and every replayed frame (keyframes after
-      // the snapshot among them).
-      frames_in_grid = refreshed->poses.size() + replayed;
-      keyframes_in_grid = refreshed->poses.size() + replayed_keyframes;
-      c.frames_replayed += replayed;
+      std::unique_lock<std::mutex> lock(s.slot_mutex);
+      if (!s.slot || s.slot->fused_frames != s.fused_in_store) return;
+      RefreshedGrid refreshed = std::move(*s.slot);
+      s.slot.reset();
+      s.retired = std::move(s.primary);  // freed by the refresh thread, not here
+      s.primary = std::shared_ptr<mapping::TsdfGrid>(std::move(refreshed.grid));
+      s.swapped = true;
+      lock.unlock();
+      s.slot_cv.notify_all();
+      frames_in_grid = refreshed.frames_in_grid;
+      keyframes_in_grid = refreshed.keyframes_in_grid;
+      c.frames_replayed += refreshed.replayed;
       ++c.refreshes;
       ++s.refreshes;
-      {
-        std::lock_guard<std::mutex> lock(s.floor_mutex);
-        s.refresh_in_flight = false;
-      }
-      {
-        std::lock_guard<std::mutex> lock(s.slot_mutex);
-        s.slot_cv.notify_all();  // the refresh thread waits for the swap
-      }
       times.Add("swap_stall", MsSince(t0));
-      trim_replay();
-      Log().debug("run: refresh swapped in ({} keyframes, {} frames replayed, {:.0f} ms stall)",
-                  keyframes_in_grid, replayed, MsSince(t0));
+      Log().debug("run: refresh swapped in ({} frames, {} keyframes, {} fused after the snapshot)",
+                  frames_in_grid, keyframes_in_grid, refreshed.replayed);
     };
 
     while (std::optional<TrackedFrame> item = s.tracked.Pop()) {
@@ -453,7 +428,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         }
         T_o_k[t.keyframe.value()] = t.T_o_c;
         reference = t.keyframe;
-        reference_index = t.index;
         T_w_c = T_w_new;
         if (s.use_store) {
           Keyframe kf;
@@ -483,20 +457,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           }
           cv::Mat depth = t.depth.empty() ? cv::Mat() : t.depth.clone();
           if (!depth.empty()) filters.Apply(&depth, s.camera, T_w_c, &times);
-          // Only the depth range the integrator uses is stored: one far stereo pixel (tiny
-          // disparity, z of kilometres) would otherwise set the store's quantum (max z / 65535)
-          // to metres and terrace every surface of the re-fusion.
-          if (!depth.empty()) {
-            cv::Mat out_of_range = (depth < o.integrator_options.min_depth_m) |
-                                   (depth > o.integrator_options.max_depth_m);
-            cv::Mat stored = depth.clone();
-            stored.setTo(std::numeric_limits<float>::quiet_NaN(), out_of_range);
-            kf.images.depth = stored;
-          }
+          kf.images.depth = storable_depth(depth);
           kf.images.color = t.color;
           t.depth = depth;  // fused below without filtering twice
           kf.features = std::move(t.tracking.keyframe_features);
           s.store->Add(std::move(kf));
+          if (o.refresh.enabled) publish_store_size();
           pose_lock.unlock();
           s.ba_requests.Push(std::move(request));
           // A running solve gives way when a second keyframe arrived during it (the BA thread
@@ -528,9 +494,14 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       ++s.frames_fused;
       ++frames_in_grid;
       if (t.is_keyframe) ++keyframes_in_grid;
-      if (o.refresh.enabled) {
-        replay.push_back({t.index, reference, T_ref_c, depth, color, t.is_keyframe});
-        trim_replay();
+      // Every fused frame goes into the store (keyframes above), so that a refresh re-fuses all
+      // of them with corrected poses (issue 6: no frame lost).
+      if (o.refresh.enabled && !t.is_keyframe && reference.valid()) {
+        const auto t0 = Clock::now();
+        s.store->AddFrame(frame.id, frame.t_ns, reference, T_ref_c,
+                          KeyframeImages{storable_depth(depth), color});
+        times.Add("store_frame", MsSince(t0));
+        publish_store_size();
       }
       if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
     }
@@ -549,7 +520,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       for (;;) {
         {
           std::unique_lock<std::mutex> lock(s.slot_mutex);
-          s.slot_cv.wait(lock, [&] { return s.slot || s.refresh_done || s.failed; });
+          s.slot_cv.wait(lock, [&] {
+            return (s.slot && s.slot->fused_frames == s.fused_in_store) || s.refresh_done ||
+                   s.failed;
+          });
           if (s.failed || (!s.slot && s.refresh_done)) break;
         }
         swap_if_ready();
@@ -818,65 +792,103 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     s.slot_cv.notify_all();
   };
 
-  // ---- refresh: a secondary grid from the keyframes when their poses moved.
+  // ---- refresh: a secondary grid from every stored frame when the keyframe poses moved.
   auto refresh_body = [&] {
     const std::unique_ptr<mapping::Integrator> integrator =
         mapping::MakeIntegrator(o.integrator, o.integrator_options);
     std::unordered_map<std::int64_t, Pose> fused_with;  // pose each keyframe was fused with
-    std::unordered_map<std::int64_t, std::size_t> frame_index;
+    // Fuses stored frames into `grid`, each with its reference keyframe's pose from `poses`.
+    auto fuse = [&](const std::vector<FusedFrameInfo>& frames,
+                    const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
+                    std::unordered_map<std::int64_t, Pose>* used) {
+      for (const FusedFrameInfo& f : frames) {
+        if (s.failed) return;
+        const Pose& T_w_k = poses.at(f.reference.value());
+        (*used)[f.reference.value()] = T_w_k;
+        ++out->fused_frames;
+        const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
+        if (images->depth.empty()) continue;
+        integrator->Integrate(images->depth, s.camera, T_w_k * f.T_ref_c, out->grid.get(),
+                              images->color);
+        ++out->frames_in_grid;
+        if (f.is_keyframe) ++out->keyframes_in_grid;
+      }
+    };
+    auto pose_map = [&] {
+      std::unordered_map<std::int64_t, Pose> poses;
+      for (const auto& [id, pose] : s.store->Poses()) poses[id.value()] = pose;
+      return poses;
+    };
     while (std::optional<RefreshRequest> request = s.refresh_requests.Pop()) {
       bool final = request->final;
       while (std::optional<RefreshRequest> more = s.refresh_requests.TryPop()) {
         final = final || more->final;
       }
       if (final && !o.refresh.at_end) break;
-      std::vector<std::pair<KeyframeId, Pose>> poses;
-      {
-        std::lock_guard<std::mutex> lock(s.floor_mutex);
-        poses = s.store->Poses();
-        if (poses.empty()) continue;
-        for (const auto& [id, pose] : poses) {
-          if (!fused_with.count(id.value())) {
-            const KeyframeInfo info = s.store->Info(id);
-            fused_with[id.value()] = info.T_w_c_initial;
-            frame_index[id.value()] = static_cast<std::size_t>(info.frame.value());
-          }
+      // Frames first, then poses: every frame's reference keyframe is in the poses.
+      const std::vector<FusedFrameInfo> frames = s.store->FusedFrames();
+      const std::unordered_map<std::int64_t, Pose> snapshot = pose_map();
+      if (frames.empty()) continue;
+      double moved_m = 0.0, moved_deg = 0.0;
+      for (const auto& [id, pose] : snapshot) {
+        auto it = fused_with.find(id);
+        if (it == fused_with.end()) {  // never refreshed: fused with its insertion pose
+          it = fused_with.emplace(id, s.store->Info(KeyframeId(id)).T_w_c_initial).first;
         }
-        double moved_m = 0.0, moved_deg = 0.0;
-        for (const auto& [id, pose] : poses) {
-          const Pose& before = fused_with.at(id.value());
-          moved_m = std::max(moved_m, (pose.translation() - before.translation()).norm());
-          moved_deg = std::max(moved_deg, MovedDeg(before, pose));
-        }
-        if (moved_m < o.refresh.min_translation_m && moved_deg < o.refresh.min_rotation_deg) {
-          continue;
-        }
-        s.refresh_in_flight = true;
-        s.in_flight_last_keyframe_index = frame_index.at(poses.back().first.value());
+        const Pose& before = it->second;
+        moved_m = std::max(moved_m, (pose.translation() - before.translation()).norm());
+        moved_deg = std::max(moved_deg, MovedDeg(before, pose));
+      }
+      if (moved_m < o.refresh.min_translation_m && moved_deg < o.refresh.min_rotation_deg) {
+        continue;
       }
       s.refresh_running = true;
       const auto t0 = Clock::now();
-      auto grid = std::make_unique<mapping::TsdfGrid>(o.grid);
-      for (const auto& [id, pose] : poses) {
-        if (s.failed) break;
-        const std::shared_ptr<const KeyframeImages> images = s.store->Images(id);
-        if (images->depth.empty()) continue;
-        integrator->Integrate(images->depth, s.camera, pose, grid.get(), images->color);
-      }
-      s.refresh_times.Add("refresh", MsSince(t0));
-      s.refresh_running = false;
-      if (s.failed) break;
       RefreshedGrid refreshed;
-      refreshed.grid = std::move(grid);
-      refreshed.poses = poses;
-      refreshed.last_keyframe_index = frame_index.at(poses.back().first.value());
-      std::unique_lock<std::mutex> lock(s.slot_mutex);
-      s.slot = std::move(refreshed);
-      s.slot_cv.notify_all();
-      // Wait for the swap: the next refresh compares against the poses now in the grid.
-      s.slot_cv.wait(lock, [&] { return !s.slot || s.failed; });
-      if (s.failed) break;
-      for (const auto& [id, pose] : poses) fused_with[id.value()] = pose;
+      refreshed.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
+      std::unordered_map<std::int64_t, Pose> used;
+      fuse(frames, snapshot, &refreshed, &used);
+      s.refresh_times.Add("refresh", MsSince(t0));
+      // Catch up with the frames stored since the snapshot (their keyframes' current poses),
+      // offer the grid when it holds every stored frame, and take the offer back when the
+      // mapping thread stored another frame before it could swap.
+      bool swapped = false;
+      while (!s.failed && !swapped) {
+        const std::vector<FusedFrameInfo> newer = s.store->FusedFrames(refreshed.fused_frames);
+        if (!newer.empty()) {
+          const auto t1 = Clock::now();
+          const std::size_t before = refreshed.fused_frames;
+          fuse(newer, pose_map(), &refreshed, &used);
+          refreshed.replayed += refreshed.fused_frames - before;
+          s.refresh_times.Add("replay", MsSince(t1));
+          continue;
+        }
+        std::unique_lock<std::mutex> lock(s.slot_mutex);
+        if (s.fused_in_store != refreshed.fused_frames) continue;  // stored meanwhile
+        s.swapped = false;
+        s.slot = std::move(refreshed);
+        lock.unlock();
+        s.slot_cv.notify_all();
+        lock.lock();
+        s.slot_cv.wait(lock, [&] {
+          return s.swapped || s.failed || s.fused_in_store != s.slot->fused_frames;
+        });
+        if (s.swapped) {
+          swapped = true;
+        } else if (!s.failed) {
+          refreshed = std::move(*s.slot);  // stale: catch up again
+          s.slot.reset();
+        }
+      }
+      s.refresh_running = false;
+      if (!swapped) break;
+      for (const auto& [id, pose] : used) fused_with[id] = pose;
+      std::shared_ptr<mapping::TsdfGrid> retired;
+      {
+        std::lock_guard<std::mutex> lock(s.slot_mutex);
+        retired = std::move(s.retired);
+      }
+      retired.reset();  // the old primary is freed here, not on the mapping thread
     }
     std::lock_guard<std::mutex> lock(s.slot_mutex);
     s.refresh_done = true;

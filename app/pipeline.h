@@ -7,11 +7,12 @@
 //                                              └─ poses moved ─> refresh thread ────┘   │
 //                                                   (secondary grid from the keyframes) ┘
 //
-// The mapping thread is the only writer of the primary grid. The refresh thread builds a
-// secondary grid with the same integrator over the stored keyframes with corrected poses and
-// hands it to the mapping thread, which, at a frame boundary, replays the frames fused since the
-// snapshot's last keyframe into it (poses corrected through their reference keyframe) and swaps
-// the two shared_ptrs. Counters prove that no frame is lost.
+// The mapping thread is the only writer of the primary grid; every frame it fuses also goes
+// into the KeyframeStore (keyframes with their BA data, other frames tied to their reference
+// keyframe). The refresh thread builds a secondary grid with the same integrator over every
+// stored frame with corrected poses, catches up with the frames stored meanwhile, and offers it
+// when it holds all of them; the mapping thread swaps the two shared_ptrs at a frame boundary
+// (a pointer exchange: it never integrates for a swap). Counters prove that no frame is lost.
 //
 // Pose bookkeeping: the tracker works in its own odometry frame "o" and is never moved. Every
 // frame is tied to a reference keyframe k (the newest keyframe when it was tracked) by the
@@ -91,9 +92,6 @@ struct RefreshOptions {
   /// A refresh starts when a keyframe's pose moved more than this since it was fused, m or deg.
   double min_translation_m = 0.05;
   double min_rotation_deg = 0.5;
-  /// Frames kept for the replay into the secondary grid (their depth is held in memory); frames
-  /// beyond this are dropped from the replay and counted (frames_not_replayed).
-  int max_replay_frames = 400;
   /// Refresh once more after the final BA so the map carries the final poses.
   bool at_end = true;
   void Check() const;
@@ -132,8 +130,7 @@ struct PipelineCounters {
   std::size_t frames_tracked = 0;
   std::size_t frames_lost = 0;
   std::size_t frames_fused_primary = 0;
-  std::size_t frames_replayed = 0;
-  std::size_t frames_not_replayed = 0;  ///< beyond refresh.max_replay_frames
+  std::size_t frames_replayed = 0;  ///< fused into a secondary after its snapshot (catch-up)
   std::size_t frames_in_final_grid = 0;
   std::size_t keyframes = 0;
   std::size_t keyframes_in_final_grid = 0;
@@ -154,8 +151,9 @@ struct PipelineResult {
   Trajectory trajectory_vo;  ///< the same frames, odometry poses (no correction)
   std::vector<FrameId> trajectory_frames;
   PipelineCounters counters;
-  /// Stage times, ms: read, track, dense_stereo, filter, integrate, ba, ba_global, refresh,
-  /// swap_stall (replay + swap in the mapping thread), replay.
+  /// Stage times, ms: read, track, dense_stereo, filter, integrate, store_frame, ba, ba_global,
+  /// refresh (building a secondary), replay (its catch-up), swap_stall (the swap on the mapping
+  /// thread).
   StageTimes times;
   KeyframeStore::Stats keyframe_stats{};
   std::size_t landmarks = 0;

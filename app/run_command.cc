@@ -85,8 +85,6 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"refresh.min_translation_m", T::kDouble, "0.05",
        "refresh when a keyframe moved more than this since it was fused, metres"},
       {"refresh.min_rotation_deg", T::kDouble, "0.5", "... or turned more than this, degrees"},
-      {"refresh.max_replay_frames", T::kInt, "400",
-       "frames kept for the replay into the secondary grid"},
       {"refresh.at_end", T::kBool, "true", "a refresh after the final BA"},
       {"keyframes.memory_budget_mb", T::kDouble, "1024",
        "compressed keyframe images kept in memory, MB; beyond, spilled to OUT/keyframe_spill"},
@@ -184,7 +182,6 @@ int RunRun(const RunArgs& args) {
   o.refresh.enabled = config.GetBool("refresh.enabled");
   o.refresh.min_translation_m = config.GetDouble("refresh.min_translation_m");
   o.refresh.min_rotation_deg = config.GetDouble("refresh.min_rotation_deg");
-  o.refresh.max_replay_frames = config.GetInt("refresh.max_replay_frames");
   o.refresh.at_end = config.GetBool("refresh.at_end");
   o.keyframes.memory_budget_mb = config.GetDouble("keyframes.memory_budget_mb");
   o.keyframes.depth_quantum_m = config.GetDouble("keyframes.depth_quantum_m");
@@ -286,7 +283,6 @@ int RunRun(const RunArgs& args) {
   report["frames_lost"] = c.frames_lost;
   report["frames_fused_primary"] = c.frames_fused_primary;
   report["frames_replayed"] = c.frames_replayed;
-  report["frames_not_replayed"] = c.frames_not_replayed;
   report["frames_in_final_grid"] = c.frames_in_final_grid;
   report["keyframes"] = c.keyframes;
   report["keyframes_in_final_grid"] = c.keyframes_in_final_grid;
@@ -310,6 +306,7 @@ int RunRun(const RunArgs& args) {
   report["map_memory_mb"] = result.grid->MemoryBytes() / 1e6;
   report["mesh"] = {{"vertices", mesh.vertices.size()}, {"triangles", mesh.faces.size()}};
   report["keyframe_store"] = {{"keyframes", result.keyframe_stats.keyframes},
+                              {"fused_frames", result.keyframe_stats.fused_frames},
                               {"in_memory", result.keyframe_stats.in_memory},
                               {"spilled", result.keyframe_stats.spilled},
                               {"memory_mb", result.keyframe_stats.memory_mb},
@@ -318,8 +315,8 @@ int RunRun(const RunArgs& args) {
   report["wall_s"] = result.wall_s;
   report["frames_per_s"] = result.wall_s > 0 ? c.frames_read / result.wall_s : 0.0;
   nlohmann::json timing;
-  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "ba",
-                            "ba_global", "refresh", "replay", "swap_stall", "mesh"}) {
+  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame",
+                            "ba", "ba_global", "refresh", "replay", "swap_stall", "mesh"}) {
     timing[stage] = TimingJson(times.Summary(stage));
   }
   report["timing_ms"] = timing;

@@ -237,10 +237,13 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   EXPECT_GE(c.ba_runs, c.keyframes - 1);  // local BAs (some may be merged) + the global one
   EXPECT_GE(c.global_ba_runs, 1u);
   EXPECT_GE(c.refreshes, 1u);
-  // No keyframe is lost through the snapshots, replays and swaps.
+  // No frame is lost through the snapshots, catch-ups and swaps: every frame read (none lost or
+  // skipped here) is in the final, refreshed grid, keyframes and the frames between them.
   EXPECT_EQ(c.keyframes_in_final_grid, c.keyframes);
-  EXPECT_LE(c.frames_in_final_grid, c.frames_fused_primary);
-  EXPECT_GE(c.frames_in_final_grid, c.keyframes);
+  EXPECT_EQ(c.frames_in_final_grid, c.frames_read);
+  EXPECT_LT(c.keyframes, c.frames_read);  // so frames between keyframes are counted too
+  EXPECT_EQ(r.keyframe_stats.fused_frames, c.frames_read);
+  RecordProperty("swap_stall_p99_ms", std::to_string(r.times.Summary("swap_stall").p99_ms));
 
   Trajectory gt;
   const Trajectory all = *reader->Poses();
