@@ -18,6 +18,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "io/atomic_file.h"
 
@@ -44,140 +45,8 @@ constexpr const char* kCurrentFile = "CURRENT";
 constexpr const char* kManifestFile = "store.bin";
 constexpr const char* kCheckpointPrefix = "ckpt_";
 
-std::uint64_t Fnv1a(const char* data, std::size_t size) {
-  std::uint64_t hash = 14695981039346656037ull;
-  for (std::size_t i = 0; i < size; ++i) {
-    hash ^= static_cast<unsigned char>(data[i]);
-    hash *= 1099511628211ull;
-  }
-  return hash;
-}
-
-class Writer {
- public:
-  template <typename T>
-  void Pod(const T& value) {
-    static_assert(std::is_trivially_copyable_v<T>);
-    bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
-  }
-  void Bytes(const void* data, std::size_t size) {
-    Pod<std::uint64_t>(size);
-    bytes_.append(static_cast<const char*>(data), size);
-  }
-  void Magic(const char (&magic)[4]) {
-    bytes_.append(magic, 4);
-    Pod(kFormatVersion);
-  }
-  void Pose12(const Pose& T) {
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 4; ++c) Pod(T.matrix()(r, c));
-    }
-  }
-  /// Appends the hash; the content is complete.
-  std::string Finish() {
-    Pod(Fnv1a(bytes_.data(), bytes_.size()));
-    return std::move(bytes_);
-  }
-
- private:
-  std::string bytes_;
-};
-
-/// Reads what Writer wrote; every failure is an InputError naming `file`.
-class Reader {
- public:
-  /// Verifies the trailing hash first.
-  Reader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {
-    if (bytes_.size() < sizeof(std::uint64_t)) Fail("truncated file (" + Size() + ")");
-    end_ = bytes_.size() - sizeof(std::uint64_t);
-    std::uint64_t stored;
-    std::memcpy(&stored, bytes_.data() + end_, sizeof(stored));
-    if (stored != Fnv1a(bytes_.data(), end_)) {
-      Fail("checksum mismatch: corrupt or truncated file (" + Size() + ")");
-    }
-  }
-
-  template <typename T>
-  T Pod() {
-    static_assert(std::is_trivially_copyable_v<T>);
-    Need(sizeof(T));
-    T value;
-    std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return value;
-  }
-  /// A length-prefixed byte run, as a view into the file content.
-  std::pair<const char*, std::size_t> Bytes() {
-    const std::uint64_t size = Pod<std::uint64_t>();
-    Need(size);
-    const char* data = bytes_.data() + pos_;
-    pos_ += size;
-    return {data, static_cast<std::size_t>(size)};
-  }
-  /// An element count, checked against the bytes left (each element takes >= min_bytes_each).
-  std::size_t Count(std::size_t min_bytes_each) {
-    const std::uint64_t n = Pod<std::uint64_t>();
-    if (min_bytes_each > 0 && n > (end_ - pos_) / min_bytes_each) {
-      Fail("count " + std::to_string(n) + " at byte " + std::to_string(pos_ - 8) +
-           " exceeds the file");
-    }
-    return static_cast<std::size_t>(n);
-  }
-  void Magic(const char (&magic)[4], const char* what) {
-    Need(4);
-    if (std::memcmp(bytes_.data() + pos_, magic, 4) != 0) Fail(std::string("not a ") + what);
-    pos_ += 4;
-    const auto version = Pod<std::uint32_t>();
-    if (version != kFormatVersion) {
-      Fail(std::string(what) + " format version " + std::to_string(version) + ", expected " +
-           std::to_string(kFormatVersion));
-    }
-  }
-  Pose Pose12() {
-    Pose T = Pose::Identity();
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 4; ++c) T.matrix()(r, c) = Pod<double>();
-    }
-    if (!T.matrix().allFinite()) Fail("pose is not finite");
-    return T;
-  }
-  void ExpectEnd() const {
-    if (pos_ != end_) Fail(std::to_string(end_ - pos_) + " unexpected bytes at the end");
-  }
-  [[noreturn]] void Fail(const std::string& reason) const { throw InputError(file_, reason); }
-  const std::string& file() const { return file_; }
-
- private:
-  void Need(std::uint64_t size) const {
-    if (size > end_ - pos_) {
-      Fail("truncated: " + std::to_string(size) + " bytes needed at byte " + std::to_string(pos_) +
-           " of " + std::to_string(end_));
-    }
-  }
-  std::string Size() const { return std::to_string(bytes_.size()) + " bytes"; }
-
-  const std::string& bytes_;
-  std::string file_;
-  std::size_t pos_ = 0;
-  std::size_t end_ = 0;
-};
-
-std::string ReadFileBytes(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
-  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (in.bad()) throw InputError(path, "read error");
-  return bytes;
-}
-
-void WriteBytes(const std::string& path, const std::string& bytes) {
-  WriteFileAtomically(
-      path,
-      [&bytes](std::ostream& out) {
-        out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-      },
-      /*binary=*/true);
-}
+using Writer = BinaryWriter;
+using Reader = BinaryReader;
 
 std::string RecordFileName(std::size_t sequence) {
   return "img_" + std::to_string(sequence) + ".bin";
@@ -229,7 +98,7 @@ std::string EncodeRecord(std::size_t sequence, const KeyframeImages& images,
   }
   if (!images.color.empty()) color_png = EncodePng(images.color, options.png_compression_level);
   Writer w;
-  w.Magic(kRecordMagic);
+  w.Magic(kRecordMagic, kFormatVersion);
   w.Pod<std::int64_t>(static_cast<std::int64_t>(sequence));
   w.Pod(*quantum_m);
   w.Pod<std::int32_t>(images.depth.rows);
@@ -243,7 +112,7 @@ std::string EncodeRecord(std::size_t sequence, const KeyframeImages& images,
 
 /// Reads the magic and the sequence number of an image record (the hash is already checked).
 void VerifyRecordHeader(Reader* r, std::size_t sequence) {
-  r->Magic(kRecordMagic, "image record");
+  r->Magic(kRecordMagic, kFormatVersion, "image record");
   const auto stored = r->Pod<std::int64_t>();
   if (stored != static_cast<std::int64_t>(sequence)) {
     r->Fail("holds fused frame " + std::to_string(stored) + ", expected " +
@@ -578,7 +447,7 @@ struct KeyframeStore::State {
       bool written = false;
       if (!error) {
         try {
-          WriteBytes(SpillPath(job.sequence), *job.record);
+          WriteBytesAtomically(SpillPath(job.sequence), *job.record);
           written = true;
         } catch (...) {
           error = std::current_exception();
@@ -891,7 +760,7 @@ void KeyframeStore::Save(const std::string& dir) const {
   EnsureDirectory(tmp);
 
   Writer manifest;
-  manifest.Magic(kManifestMagic);
+  manifest.Magic(kManifestMagic, kFormatVersion);
   manifest.Pod<std::uint64_t>(pose_version);
   manifest.Pod<std::uint64_t>(keyframes.size());
   for (const auto& info : keyframes) WriteInfo(info, &manifest);
@@ -899,15 +768,15 @@ void KeyframeStore::Save(const std::string& dir) const {
   for (std::size_t i = 0; i < fused.size(); ++i) {
     const std::string file = tmp + "/" + RecordFileName(i);
     if (records[i].bytes) {
-      WriteBytes(file, *records[i].bytes);
+      WriteBytesAtomically(file, *records[i].bytes);
     } else {
       const std::string bytes = ReadFileBytes(records[i].spill_file);
       VerifyRecord(bytes, i, records[i].spill_file);
-      WriteBytes(file, bytes);
+      WriteBytesAtomically(file, bytes);
     }
     WriteFusedInfo(fused[i], &manifest);
   }
-  WriteBytes(tmp + "/" + kManifestFile, manifest.Finish());
+  WriteBytesAtomically(tmp + "/" + kManifestFile, manifest.Finish());
 
   // The next checkpoint number: one past every existing checkpoint folder.
   unsigned long seq = 0;
@@ -944,7 +813,7 @@ KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOpt
   const std::string manifest_file = folder + "/" + kManifestFile;
   const std::string manifest = ReadFileBytes(manifest_file);
   Reader r(manifest, manifest_file);
-  r.Magic(kManifestMagic, "keyframe store checkpoint");
+  r.Magic(kManifestMagic, kFormatVersion, "keyframe store checkpoint");
   const auto pose_version = r.Pod<std::uint64_t>();
   State& state = *store.state_;
   const std::size_t count = r.Count(8 * 3 + 8 * 24);

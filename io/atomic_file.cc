@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 #include "core/error.h"
 
@@ -52,6 +53,23 @@ void EnsureDirectory(const std::string& dir) {
   if (ec || !std::filesystem::is_directory(dir)) {
     throw InputError(dir, "cannot create output folder: " + (ec ? ec.message() : "not a folder"));
   }
+}
+
+void WriteBytesAtomically(const std::string& path, const std::string& bytes) {
+  WriteFileAtomically(
+      path,
+      [&bytes](std::ostream& out) {
+        out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+      },
+      /*binary=*/true);
+}
+
+std::string ReadFileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path, std::string("cannot open: ") + std::strerror(errno));
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw InputError(path, "read error");
+  return bytes;
 }
 
 }  // namespace dg

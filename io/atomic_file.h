@@ -15,6 +15,12 @@ namespace dg {
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write,
                          bool binary = false);
 
+/// WriteFileAtomically of a byte string (binary).
+void WriteBytesAtomically(const std::string& path, const std::string& bytes);
+
+/// The whole content of a file; throws InputError(path) when it cannot be opened or read.
+std::string ReadFileBytes(const std::string& path);
+
 /// Creates `dir` and its parents if needed; throws InputError(dir) if that fails.
 void EnsureDirectory(const std::string& dir);
 

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "core/ids.h"
@@ -53,6 +54,11 @@ class LocalMap {
   std::size_t size() const { return landmarks_.size(); }
   /// Landmarks created since construction (ids are never reused).
   std::int64_t created() const { return next_id_; }
+  /// Replaces the content (a checkpoint's): the landmarks and the next id to assign.
+  void Restore(std::vector<Landmark> landmarks, std::int64_t next_id) {
+    landmarks_ = std::move(landmarks);
+    next_id_ = next_id;
+  }
 
  private:
   LocalMapOptions options_;

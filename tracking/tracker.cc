@@ -5,6 +5,7 @@
 #include <cstring>
 #include <limits>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 
 namespace dg::tracking {
@@ -492,6 +493,79 @@ TrackingResult Tracker::Track(const Frame& frame) {
   s.velocity = s.T_w_c_last.inverse() * result.T_w_c;
   s.T_w_c_last = result.T_w_c;
   return result;
+}
+
+}  // namespace dg::tracking
+
+namespace dg::tracking {
+namespace {
+constexpr char kStateMagic[4] = {'D', 'G', 'T', 'S'};
+constexpr std::uint32_t kStateVersion = 1;
+}  // namespace
+
+std::string Tracker::SaveState() const {
+  const State& st = *state_;
+  BinaryWriter w;
+  w.Magic(kStateMagic, kStateVersion);
+  w.Pod<std::uint8_t>(st.initialized ? 1 : 0);
+  w.Pod<std::uint8_t>(st.ever_initialized ? 1 : 0);
+  w.Pose12(st.T_w_c_last);
+  w.Pose12(st.velocity);
+  w.Pose12(st.T_w_kf);
+  w.Pod<std::int32_t>(st.kf_reference);
+  w.Pod(st.last_kf_frame);
+  w.Pod(st.frame_index);
+  w.Pod(st.next_keyframe);
+  w.Pod<std::uint64_t>(keyframes_);
+  w.Pod<std::int64_t>(st.map.created());
+  w.Pod<std::uint64_t>(st.map.size());
+  for (const Landmark& l : st.map.landmarks()) {
+    w.Pod<std::int64_t>(l.id.value());
+    for (int i = 0; i < 3; ++i) w.Pod(l.p_w[i]);
+    w.Pod(l.descriptor);
+    w.Pod<std::int32_t>(l.octave);
+    w.Pod(l.created_frame);
+    w.Pod(l.last_seen_frame);
+    w.Pod<std::int32_t>(l.visible);
+    w.Pod<std::int32_t>(l.found);
+    w.Pod(l.weight);
+  }
+  return w.Finish();
+}
+
+void Tracker::LoadState(const std::string& bytes, const std::string& source) {
+  BinaryReader r(bytes, source);
+  r.Magic(kStateMagic, kStateVersion, "tracker state");
+  State& st = *state_;
+  st.initialized = r.Pod<std::uint8_t>() != 0;
+  st.ever_initialized = r.Pod<std::uint8_t>() != 0;
+  st.T_w_c_last = r.Pose12();
+  st.velocity = r.Pose12();
+  st.T_w_kf = r.Pose12();
+  st.kf_reference = r.Pod<std::int32_t>();
+  st.last_kf_frame = r.Pod<std::int64_t>();
+  st.frame_index = r.Pod<std::int64_t>();
+  st.next_keyframe = r.Pod<std::int64_t>();
+  const auto keyframes = r.Pod<std::uint64_t>();
+  const auto next_id = r.Pod<std::int64_t>();
+  std::vector<Landmark> landmarks(r.Count(8 + 24 + 32 + 4 + 8 + 8 + 4 + 4 + 8));
+  for (Landmark& l : landmarks) {
+    l.id = LandmarkId(r.Pod<std::int64_t>());
+    for (int i = 0; i < 3; ++i) l.p_w[i] = r.Pod<double>();
+    l.descriptor = r.Pod<std::array<std::uint8_t, 32>>();
+    l.octave = r.Pod<std::int32_t>();
+    l.created_frame = r.Pod<std::int64_t>();
+    l.last_seen_frame = r.Pod<std::int64_t>();
+    l.visible = r.Pod<std::int32_t>();
+    l.found = r.Pod<std::int32_t>();
+    l.weight = r.Pod<double>();
+    if (!l.id.valid() || l.id.value() >= next_id || !l.p_w.allFinite()) {
+      r.Fail("landmark " + std::to_string(l.id.value()) + " is not valid");
+    }
+  }
+  r.ExpectEnd();
+  keyframes_ = static_cast<std::size_t>(keyframes);
+  st.map.Restore(std::move(landmarks), next_id);
 }
 
 }  // namespace dg::tracking

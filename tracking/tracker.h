@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "core/camera.h"
@@ -141,6 +142,13 @@ class Tracker {
   std::size_t keyframes() const { return keyframes_; }
   std::int64_t landmarks_created() const;
   const TrackerOptions& options() const { return options_; }
+
+  /// The state that the next Track() depends on (local map, last pose, velocity, keyframe
+  /// bookkeeping), as bytes for a checkpoint (`dualgrid run --resume`, docs/pipeline.md). A
+  /// tracker of the same options and camera that loads them tracks the next frame exactly as
+  /// this one would. LoadState throws InputError(`source`) for bytes that are not such a state.
+  std::string SaveState() const;
+  void LoadState(const std::string& bytes, const std::string& source);
 
  private:
   struct State;
