@@ -41,9 +41,7 @@ constexpr char kManifestMagic[4] = {'D', 'G', 'K', 'S'};
 constexpr std::uint32_t kFormatVersion = 2;
 constexpr double kBytesPerMb = 1024.0 * 1024.0;
 constexpr double kMaxDepthValue = 65535.0;  // uint16; 0 means invalid
-constexpr const char* kCurrentFile = "CURRENT";
 constexpr const char* kManifestFile = "store.bin";
-constexpr const char* kCheckpointPrefix = "ckpt_";
 
 using Writer = BinaryWriter;
 using Reader = BinaryReader;
@@ -309,18 +307,6 @@ constexpr std::size_t kFusedInfoBytes = 8 * 4 + 1 + 8 * 12 + 8 * 2;
 std::string MakeSpillFolder(const std::string& spill_dir) {
   static std::atomic<unsigned long> counter{0};
   return spill_dir + "/store_" + std::to_string(::getpid()) + "_" + std::to_string(counter++);
-}
-
-bool ParseCheckpointName(const std::string& name, unsigned long* seq) {
-  const std::string prefix = kCheckpointPrefix;
-  if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return false;
-  const std::string digits = name.substr(prefix.size());
-  if (digits.size() > 18 ||
-      !std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; })) {
-    return false;
-  }
-  *seq = std::stoul(digits);
-  return true;
 }
 
 }  // namespace
@@ -730,7 +716,7 @@ KeyframeStore::Stats KeyframeStore::stats() const {
   return s;
 }
 
-void KeyframeStore::Save(const std::string& dir) const {
+void KeyframeStore::Save(const std::string& dir, const std::string& previous_dir) const {
   std::lock_guard<std::mutex> save_lock(state_->save_mutex);
   struct Record {
     std::shared_ptr<const std::string> bytes;  // null: copy spill_file
@@ -765,11 +751,26 @@ void KeyframeStore::Save(const std::string& dir) const {
   manifest.Pod<std::uint64_t>(keyframes.size());
   for (const auto& info : keyframes) WriteInfo(info, &manifest);
   manifest.Pod<std::uint64_t>(fused.size());
+  std::string previous;  // the folder of the earlier checkpoint, if any
+  try {
+    previous = CurrentCheckpointFolder(previous_dir.empty() ? dir : previous_dir);
+  } catch (const InputError&) {
+    // none yet: every record is written
+  }
+  auto link = [](const std::string& from, const std::string& to, std::size_t size) {
+    std::error_code e;
+    if (fs::file_size(from, e) != size || e) return false;
+    fs::create_hard_link(from, to, e);
+    return !e;
+  };
   for (std::size_t i = 0; i < fused.size(); ++i) {
     const std::string file = tmp + "/" + RecordFileName(i);
-    if (records[i].bytes) {
+    const std::size_t size = fused[i].image_bytes;
+    // Load verifies the hash and the sequence of every record, linked or written.
+    if (!previous.empty() && link(previous + "/" + RecordFileName(i), file, size)) {
+    } else if (records[i].bytes) {
       WriteBytesAtomically(file, *records[i].bytes);
-    } else {
+    } else if (!link(records[i].spill_file, file, size)) {
       const std::string bytes = ReadFileBytes(records[i].spill_file);
       VerifyRecord(bytes, i, records[i].spill_file);
       WriteBytesAtomically(file, bytes);
@@ -778,38 +779,12 @@ void KeyframeStore::Save(const std::string& dir) const {
   }
   WriteBytesAtomically(tmp + "/" + kManifestFile, manifest.Finish());
 
-  // The next checkpoint number: one past every existing checkpoint folder.
-  unsigned long seq = 0;
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    unsigned long n = 0;
-    if (ParseCheckpointName(entry.path().filename().string(), &n)) seq = std::max(seq, n + 1);
-  }
-  const std::string name = kCheckpointPrefix + std::to_string(seq);
-  fs::rename(tmp, dir + "/" + name, ec);
-  if (ec)
-    throw InputError(dir + "/" + name, "cannot rename the checkpoint into place: " + ec.message());
-  WriteFileAtomically(dir + "/" + kCurrentFile,
-                      [&name](std::ostream& out) { out << name << "\n"; });
-  for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    unsigned long n = 0;
-    const std::string other = entry.path().filename().string();
-    if (other != name && ParseCheckpointName(other, &n)) {
-      std::error_code ignored;
-      fs::remove_all(entry.path(), ignored);  // best effort: CURRENT no longer names it
-    }
-  }
+  CommitCheckpointFolder(dir, tmp);
 }
 
 KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOptions& options) {
   KeyframeStore store(options);
-  const std::string current = dir + "/" + kCurrentFile;
-  std::string name = ReadFileBytes(current);
-  while (!name.empty() && (name.back() == '\n' || name.back() == '\r')) name.pop_back();
-  unsigned long seq = 0;
-  if (!ParseCheckpointName(name, &seq)) {
-    throw InputError(current, "expected the name of a checkpoint folder (ckpt_<n>)");
-  }
-  const std::string folder = dir + "/" + name;
+  const std::string folder = CurrentCheckpointFolder(dir);
   const std::string manifest_file = folder + "/" + kManifestFile;
   const std::string manifest = ReadFileBytes(manifest_file);
   Reader r(manifest, manifest_file);

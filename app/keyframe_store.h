@@ -183,7 +183,11 @@ class KeyframeStore {
   /// checkpoint folders. A crash at any point leaves the previous checkpoint readable. No fsync: a
   /// power loss may lose it. Adds and pose updates racing with Save are either in the checkpoint or
   /// not, never half. Throws InputError naming the file that cannot be written.
-  void Save(const std::string& dir) const;
+  /// Image records never change once stored, so a record is hard-linked instead of written when
+  /// the checkpoint named by `previous_dir`/CURRENT (an earlier Save of this store, "" = none;
+  /// `dir` itself by default) or the spill folder holds it already: a checkpoint writes only the
+  /// frames added since the last one.
+  void Save(const std::string& dir, const std::string& previous_dir = "") const;
   /// A new store with the content of the checkpoint in `dir` (see Save) and the given options
   /// (spilling follows the new budget). Throws InputError naming the file when dir/CURRENT or a
   /// checkpoint file is missing, truncated or corrupt (checksums are verified).

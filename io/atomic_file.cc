@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
@@ -70,6 +71,62 @@ std::string ReadFileBytes(const std::string& path) {
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) throw InputError(path, "read error");
   return bytes;
+}
+
+namespace {
+
+constexpr const char* kCurrentFile = "CURRENT";
+constexpr const char* kCheckpointPrefix = "ckpt_";
+
+bool ParseCheckpointName(const std::string& name, unsigned long* seq) {
+  const std::string prefix = kCheckpointPrefix;
+  if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) return false;
+  const std::string digits = name.substr(prefix.size());
+  if (digits.size() > 18 ||
+      !std::all_of(digits.begin(), digits.end(), [](char c) { return c >= '0' && c <= '9'; })) {
+    return false;
+  }
+  *seq = std::stoul(digits);
+  return true;
+}
+
+}  // namespace
+
+std::string CommitCheckpointFolder(const std::string& dir, const std::string& tmp) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  // The next checkpoint number: one past every existing checkpoint folder.
+  unsigned long seq = 0;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    unsigned long n = 0;
+    if (ParseCheckpointName(entry.path().filename().string(), &n)) seq = std::max(seq, n + 1);
+  }
+  const std::string name = kCheckpointPrefix + std::to_string(seq);
+  const std::string folder = dir + "/" + name;
+  fs::rename(tmp, folder, ec);
+  if (ec) throw InputError(folder, "cannot rename the checkpoint into place: " + ec.message());
+  WriteFileAtomically(dir + "/" + kCurrentFile,
+                      [&name](std::ostream& out) { out << name << "\n"; });
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    unsigned long n = 0;
+    const std::string other = entry.path().filename().string();
+    if (other != name && ParseCheckpointName(other, &n)) {
+      std::error_code ignored;
+      fs::remove_all(entry.path(), ignored);  // best effort: CURRENT no longer names it
+    }
+  }
+  return folder;
+}
+
+std::string CurrentCheckpointFolder(const std::string& dir) {
+  const std::string current = dir + "/" + kCurrentFile;
+  std::string name = ReadFileBytes(current);
+  while (!name.empty() && (name.back() == '\n' || name.back() == '\r')) name.pop_back();
+  unsigned long seq = 0;
+  if (!ParseCheckpointName(name, &seq)) {
+    throw InputError(current, "expected the name of a checkpoint folder (ckpt_<n>)");
+  }
+  return dir + "/" + name;
 }
 
 }  // namespace dg

@@ -21,6 +21,16 @@ void WriteBytesAtomically(const std::string& path, const std::string& bytes);
 /// The whole content of a file; throws InputError(path) when it cannot be opened or read.
 std::string ReadFileBytes(const std::string& path);
 
+/// Checkpoint folders (app/keyframe_store.cc, app/checkpoint.cc): `dir` holds ckpt_<n> folders
+/// and a file CURRENT naming the valid one. CommitCheckpointFolder renames the complete folder
+/// `tmp` to the next ckpt_<n>, atomically replaces CURRENT, then removes the older ckpt_<n>
+/// folders (best effort); a crash at any point leaves a readable CURRENT. Returns the new
+/// folder's path. Throws InputError naming what cannot be renamed or written.
+std::string CommitCheckpointFolder(const std::string& dir, const std::string& tmp);
+/// The folder CURRENT names; throws InputError(dir/CURRENT) when it is missing or names no
+/// ckpt_<n>.
+std::string CurrentCheckpointFolder(const std::string& dir);
+
 /// Creates `dir` and its parents if needed; throws InputError(dir) if that fails.
 void EnsureDirectory(const std::string& dir);
 

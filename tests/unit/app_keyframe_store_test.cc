@@ -527,6 +527,9 @@ TEST(KeyframeStoreTest, SaveLoadRoundTrip) {
   store.Save(ckpt);
   EXPECT_EQ(ReadText(ckpt + "/CURRENT"), "ckpt_0");
   EXPECT_FALSE(fs::exists(ckpt + "/tmp"));
+  // Records are immutable: a spilled one is hard-linked from its spill file, not copied.
+  ASSERT_TRUE(store.Info(KeyframeId(0)).spilled);
+  EXPECT_EQ(fs::hard_link_count(ckpt + "/ckpt_0/img_0.bin"), 2u);
 
   KeyframeStoreOptions load_options = InMemoryOptions();
   KeyframeStore loaded = KeyframeStore::Load(ckpt, load_options);
