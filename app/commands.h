@@ -220,6 +220,7 @@ struct RunArgs {
   bool eval = false;        ///< evaluate against the dataset's ground truth at the end
   bool no_preview = false;  ///< skip preview.png / trajectory.png
   bool print_config = false;
+  bool resume = false;  ///< continue from the newest checkpoint in --out/checkpoint
 };
 
 void AddRunCommand(CLI::App* app, RunArgs* args);

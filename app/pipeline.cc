@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <filesystem>
+#include <future>
 #include <limits>
 #include <map>
 #include <mutex>
@@ -15,8 +17,10 @@
 #include <unordered_set>
 
 #include "app/bounded_queue.h"
+#include "app/checkpoint.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "io/atomic_file.h"
 
 namespace dg::pipeline {
 
@@ -63,7 +67,15 @@ void RefreshOptions::Check() const {
   }
 }
 
+void CheckpointOptions::Check() const {
+  if ((every_frames > 0 || resume) && dir.empty()) {
+    throw InputError(ErrorContext{"", 0, "checkpoint.dir"},
+                     "required with checkpoint.every_frames > 0 or --resume");
+  }
+}
+
 void PipelineOptions::Check() const {
+  checkpoint.Check();
   grid.Check();
   integrator_options.Check();
   dense_stereo.Check();
@@ -98,12 +110,16 @@ struct TrackedFrame {
   bool is_keyframe = false;
   KeyframeId keyframe;
   tracking::TrackingResult tracking;  ///< VO only
+  /// A checkpoint is due after this frame: the tracking thread's state after it.
+  std::shared_ptr<const std::string> checkpoint_tracking;
 };
 
 struct BaRequest {
   KeyframeId keyframe;  ///< the new keyframe (invalid for the final request)
   std::vector<std::pair<LandmarkId, Eigen::Vector3d>> new_landmarks;  ///< map frame
   bool final = false;
+  /// A checkpoint: the BA thread answers with its state (BaThreadState) when it reaches this.
+  std::shared_ptr<std::promise<std::string>> checkpoint;
 };
 
 struct RefreshRequest {
@@ -116,15 +132,6 @@ struct RefreshedGrid {
   std::size_t fused_frames = 0;  ///< store sequences [0, fused_frames) are in it
   std::size_t frames_in_grid = 0, keyframes_in_grid = 0;  ///< those with depth
   std::size_t replayed = 0;  ///< frames added to the store after the build started
-};
-
-/// Per-frame bookkeeping for the trajectory.
-struct FrameRecord {
-  FrameId frame;
-  TimeNs t_ns = 0;
-  KeyframeId reference;
-  Pose T_ref_c = Pose::Identity();  ///< relative to the reference keyframe (odometry)
-  Pose T_o_c = Pose::Identity();
 };
 
 double MovedDeg(const Pose& a, const Pose& b) {
@@ -148,6 +155,10 @@ struct Pipeline::State {
   bool use_store = false;  ///< VO with BA: keyframes go to the store
   std::unique_ptr<KeyframeStore> store;
   std::shared_ptr<const tracking::Vocabulary> vocabulary;  ///< loop closure
+  /// Resuming: the checkpoint, its primary grid, its BA state (consumed by the threads).
+  std::optional<PipelineCheckpoint> resume;
+  std::unique_ptr<mapping::TsdfGrid> resumed_primary;
+  std::optional<BaThreadState> resumed_ba;
 
   BoundedQueue<LoadedFrame> loaded;
   BoundedQueue<TrackedFrame> tracked;
@@ -244,6 +255,27 @@ Pipeline::Pipeline(const PipelineOptions& options, const DatasetReader& reader)
           tracking::Vocabulary::Load(options_.loop.vocabulary_path));
     }
   }
+  const CheckpointOptions& ck = options_.checkpoint;
+  if (ck.resume) {
+    const std::string folder = CurrentCheckpointFolder(ck.dir);
+    const std::string file = folder + "/pipeline.bin";
+    s.resume = PipelineCheckpoint::Decode(ReadFileBytes(file), file);
+    CheckFingerprint(s.resume->fingerprint, ck.fingerprint, ck.dir);
+    if (s.resume->next_index > s.total) {
+      throw InputError(file, "the checkpoint is past the last frame of this run (" +
+                                 std::to_string(s.resume->next_index) + " > " +
+                                 std::to_string(s.total) + ")");
+    }
+    s.resumed_primary =
+        std::make_unique<mapping::TsdfGrid>(mapping::TsdfGrid::Load(folder + "/primary.vdb"));
+    if (s.use_store) {
+      *s.store = KeyframeStore::Load(folder + "/store", options_.keyframes);
+      if (s.resume->ba_state.empty()) throw InputError(file, "no BA state in the checkpoint");
+      s.resumed_ba = BaThreadState::Decode(s.resume->ba_state, file + " (BA state)");
+    }
+    Log().info("run: resuming from {} at frame {} ({} keyframes)", folder, s.resume->next_index,
+               s.use_store ? s.store->size() : 0);
+  }
 }
 
 Pipeline::~Pipeline() = default;
@@ -266,7 +298,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
 
   // ---- loader: reads frames in order; a frame that fails to decode is skipped and counted.
   auto loader = [&] {
-    for (std::size_t i = 0; i < s.total && !s.failed; ++i) {
+    const std::size_t first = s.resume ? s.resume->next_index : 0;
+    s.frames_read = first;
+    for (std::size_t i = first; i < s.total && !s.failed; ++i) {
       if (stop && stop->load()) {
         s.interrupted = true;
         break;
@@ -297,6 +331,15 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     std::int64_t next_keyframe = 0;
     std::optional<Pose> last_keyframe_pose;
     std::size_t last_keyframe_index = 0;
+    if (s.resume) {
+      const TrackingThreadState t =
+          TrackingThreadState::Decode(s.resume->tracking_state, "checkpoint tracking state");
+      if (tracker) tracker->LoadState(t.tracker, "checkpoint tracker state");
+      next_keyframe = t.next_keyframe;
+      if (t.has_last_keyframe) last_keyframe_pose = t.last_keyframe_pose;
+      last_keyframe_index = t.last_keyframe_index;
+    }
+    const std::size_t every = o.checkpoint.every_frames;
     while (std::optional<LoadedFrame> item = s.loaded.Pop()) {
       TrackedFrame t;
       t.index = item->index;
@@ -349,6 +392,16 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         t.depth = tracking::DisparityToDepth(
             tracking::ComputeDisparity(frame.gray, frame.gray_right, o.dense_stereo), *s.rig);
         s.tracking_times.Add("dense_stereo", MsSince(t0));
+      }
+      // A checkpoint after every `every` frames read (frame index + 1 a multiple of it).
+      if (every > 0 && (t.index + 1) % every == 0 && t.index + 1 < s.total) {
+        TrackingThreadState state;
+        if (tracker) state.tracker = tracker->SaveState();
+        state.next_keyframe = next_keyframe;
+        state.has_last_keyframe = last_keyframe_pose.has_value();
+        if (last_keyframe_pose) state.last_keyframe_pose = *last_keyframe_pose;
+        state.last_keyframe_index = last_keyframe_index;
+        t.checkpoint_tracking = std::make_shared<const std::string>(state.Encode());
       }
       if (!s.tracked.Push(std::move(t))) break;
     }
@@ -412,9 +465,82 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                   frames_in_grid, keyframes_in_grid, refreshed.replayed);
     };
 
+    // Resuming: the checkpoint's grid, records and reference keyframe.
+    std::size_t lost_frames = 0;  // tracked frames that were lost (for the checkpoint counters)
+    if (s.resume) {
+      const PipelineCheckpoint& r = *s.resume;
+      s.primary = std::shared_ptr<mapping::TsdfGrid>(std::move(s.resumed_primary));
+      s.records = r.records;
+      reference = r.reference;
+      if (reference.valid()) T_o_k[reference.value()] = r.T_o_reference;
+      frames_in_grid = r.frames_in_grid;
+      keyframes_in_grid = r.keyframes_in_grid;
+      lost_frames = r.counters.frames_lost;
+      s.frames_fused = c.frames_fused_primary;
+      s.keyframes = c.keyframes;
+      if (o.refresh.enabled) publish_store_size();
+    }
+    // A checkpoint of the state after frame `index` (docs/pipeline.md "Checkpoints"), written
+    // at the next frame boundary: every thread's part is consistent with that frame.
+    auto write_checkpoint = [&](std::size_t index, const std::string& tracking_state) {
+      const auto t0 = Clock::now();
+      const std::string& dir = o.checkpoint.dir;
+      EnsureDirectory(dir);
+      std::string previous;
+      try {
+        previous = CurrentCheckpointFolder(dir);
+      } catch (const InputError&) {
+        // the first checkpoint
+      }
+      const std::string tmp = dir + "/tmp";
+      std::error_code ec;
+      std::filesystem::remove_all(tmp, ec);  // left by a crashed checkpoint
+      EnsureDirectory(tmp);
+      PipelineCheckpoint ck;
+      if (s.use_store) {
+        // The BA thread answers in queue order, after every keyframe before the checkpoint; a
+        // running solve is aborted so that the answer comes soon.
+        auto promise = std::make_shared<std::promise<std::string>>();
+        std::future<std::string> answer = promise->get_future();
+        BaRequest request;
+        request.checkpoint = promise;
+        if (!s.ba_requests.Push(std::move(request))) return;  // failing: no checkpoint
+        s.ba_abort = true;
+        ck.ba_state = answer.get();
+        s.store->Save(tmp + "/store", previous.empty() ? "" : previous + "/store");
+      }
+      s.primary->Save(tmp + "/primary.vdb");
+      ck.fingerprint = o.checkpoint.fingerprint;
+      ck.next_index = index + 1;
+      ck.counters = c;
+      ck.counters.checkpoints = 0;
+      ck.counters.frames_read = index + 1;
+      ck.counters.frames_skipped = index + 1 - s.records.size();
+      ck.counters.frames_lost = lost_frames;
+      ck.counters.frames_tracked = s.records.size() - lost_frames;
+      ck.records = s.records;
+      ck.reference = reference;
+      if (reference.valid()) ck.T_o_reference = T_o_k.at(reference.value());
+      ck.frames_in_grid = frames_in_grid;
+      ck.keyframes_in_grid = keyframes_in_grid;
+      ck.tracking_state = tracking_state;
+      WriteBytesAtomically(tmp + "/pipeline.bin", ck.Encode());
+      const std::string folder = CommitCheckpointFolder(dir, tmp);
+      ++c.checkpoints;
+      times.Add("checkpoint", MsSince(t0));
+      Log().debug("run: checkpoint {} after frame {} ({:.0f} ms)", folder, index, MsSince(t0));
+    };
+    std::optional<std::pair<std::size_t, std::shared_ptr<const std::string>>> pending_checkpoint;
+
     while (std::optional<TrackedFrame> item = s.tracked.Pop()) {
+      if (pending_checkpoint) {
+        write_checkpoint(pending_checkpoint->first, *pending_checkpoint->second);
+        pending_checkpoint.reset();
+      }
       swap_if_ready();
       TrackedFrame& t = *item;
+      if (t.checkpoint_tracking) pending_checkpoint.emplace(t.index, t.checkpoint_tracking);
+      if (t.lost) ++lost_frames;
       const Frame& frame = *t.frame;
       Pose T_w_c = t.T_o_c;
       Pose T_ref_c = Pose::Identity();
@@ -509,7 +635,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
 
     // End of the data: final BA, final refresh, swap (DESIGN.md step 8).
     if (s.use_store) {
-      s.ba_requests.Push(BaRequest{KeyframeId(), {}, true});
+      s.ba_requests.Push(BaRequest{KeyframeId(), {}, true, nullptr});
       s.ba_requests.Close();
       std::unique_lock<std::mutex> lock(s.slot_mutex);
       s.slot_cv.wait(lock, [&] { return s.ba_done || s.failed; });
@@ -553,6 +679,16 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     if (o.loop.enabled) detector.emplace(o.loop.detector, s.vocabulary, camera);
     tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
     const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
+    if (s.resumed_ba) {
+      // Resuming: the checkpoint's landmarks; observations are read from the store as usual;
+      // the place-recognition database is rebuilt from the stored keyframes' features.
+      for (const auto& [id, p] : s.resumed_ba->landmarks) landmarks[id.value()] = p;
+      since_global = s.resumed_ba->since_global;
+      if (detector) {
+        for (const KeyframeInfo& info : s.store->AllInfo())
+          detector->Process(info.id, info.features);
+      }
+    }
 
     // Writes a loop closure's poses back. Keyframes added after the snapshot chain from its newest
     // keyframe by odometry: they move with that keyframe's correction, under pose_mutex. Local
@@ -670,10 +806,20 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     };
     while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
       bool final = request->final;
-      std::size_t new_keyframes = final ? 0 : 1;
+      std::size_t new_keyframes = 0;
       std::optional<tracking::LoopCandidate> loop;
       auto absorb = [&](const BaRequest& r) {
+        if (r.checkpoint) {  // every keyframe before it is absorbed: answer with the state
+          BaThreadState state;
+          state.landmarks.reserve(landmarks.size());
+          for (const auto& [id, p] : landmarks) state.landmarks.emplace_back(LandmarkId(id), p);
+          state.since_global = since_global + new_keyframes;
+          state.counters = c;
+          r.checkpoint->set_value(state.Encode());
+          return;
+        }
         if (!r.keyframe.valid()) return;
+        ++new_keyframes;
         KeyframeInfo info = s.store->Info(r.keyframe);
         // The landmarks were placed at the keyframe's insertion pose; it may have moved since.
         const Pose moved_since = info.T_w_c * info.T_w_c_initial.inverse();
@@ -693,8 +839,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       while (std::optional<BaRequest> more = s.ba_requests.TryPop()) {
         absorb(*more);
         final = final || more->final;
-        if (!more->final) ++new_keyframes;
       }
+      if (new_keyframes == 0 && !final) continue;  // a checkpoint request only
       s.ba_abort = false;
       since_global += new_keyframes;
       if (loop) close_loop(*loop);
@@ -895,6 +1041,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     s.slot_cv.notify_all();
   };
 
+  if (s.resume) {  // counters continue from the checkpoint's (each thread keeps its own fields)
+    s.loader_counters = s.tracking_counters = s.mapping_counters = s.resume->counters;
+    if (s.resumed_ba) s.ba_counters = s.resumed_ba->counters;
+  }
   std::vector<std::thread> threads;
   threads.emplace_back(guarded(loader));
   threads.emplace_back(guarded(tracking_body));
@@ -979,6 +1129,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   if (s.store) r.keyframe_stats = s.store->stats();
   r.landmarks = s.landmarks;
   r.interrupted = s.interrupted;
+  r.resumed_at_frame = s.resume ? s.resume->next_index : 0;
   r.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
   return r;
 }

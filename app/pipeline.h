@@ -104,6 +104,21 @@ struct SuppliedKeyframeOptions {
   double max_rotation_deg = 15.0;
 };
 
+/// Checkpoints and resume (docs/pipeline.md "Checkpoints and --resume"): after every
+/// `every_frames` frames read, the mapping thread writes the whole state of the run — primary
+/// grid, keyframe store, trajectory records, counters, the tracker's state and the BA thread's
+/// landmarks — to dir/ckpt_<n> (dir/CURRENT names the valid one; atomic, a crash leaves the
+/// previous one). `resume` starts the run from the newest checkpoint in `dir` instead of frame 0.
+struct CheckpointOptions {
+  std::size_t every_frames = 0;  ///< 0 = no checkpoints
+  std::string dir;               ///< required when every_frames > 0 or resume
+  bool resume = false;
+  /// "key=value" lines describing the run (settings, dataset) stored in the checkpoint; a resume
+  /// whose fingerprint differs is refused, naming the first key that differs.
+  std::string fingerprint;
+  void Check() const;
+};
+
 struct PipelineOptions {
   PoseSource pose_source = PoseSource::kVo;
   mapping::TsdfGridOptions grid;
@@ -118,6 +133,7 @@ struct PipelineOptions {
   RefreshOptions refresh;
   KeyframeStoreOptions keyframes;
   SuppliedKeyframeOptions supplied_keyframes;
+  CheckpointOptions checkpoint;
   std::size_t queue_capacity = 4;  ///< frames between two threads
   std::size_t max_frames = 0;      ///< 0 = every frame of the dataset
   void Check() const;
@@ -143,6 +159,7 @@ struct PipelineCounters {
   std::size_t loops_rejected = 0;
   std::size_t refreshes = 0;
   std::size_t refreshes_discarded = 0;  ///< built but superseded before the swap
+  std::size_t checkpoints = 0;          ///< checkpoints written (this process)
 };
 
 struct PipelineResult {
@@ -158,6 +175,9 @@ struct PipelineResult {
   KeyframeStore::Stats keyframe_stats{};
   std::size_t landmarks = 0;
   bool interrupted = false;  ///< stopped by the stop flag before the end of the data
+  /// Frames read before the checkpoint this run resumed from (0: not resumed); counters include
+  /// them, stage times do not.
+  std::size_t resumed_at_frame = 0;
   double wall_s = 0.0;
 };
 
@@ -171,7 +191,9 @@ struct PipelineProgress {
 class Pipeline {
  public:
   /// `reader` must outlive Run(). Throws InputError when the options do not fit the dataset
-  /// (e.g. pose_source supplied without poses, VO without stereo or depth).
+  /// (e.g. pose_source supplied without poses, VO without stereo or depth). With
+  /// options.checkpoint.resume, loads the newest checkpoint; throws InputError naming the file
+  /// when it is missing or corrupt, or the key when the run's fingerprint differs.
   Pipeline(const PipelineOptions& options, const DatasetReader& reader);
   ~Pipeline();
   Pipeline(const Pipeline&) = delete;

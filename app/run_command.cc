@@ -51,6 +51,10 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"threads", T::kInt, "0", "worker threads of the integrators (TBB); 0 = all cores"},
       {"max_frames", T::kInt, "0", "stop after this many frames; 0 = all"},
       {"queue_capacity", T::kInt, "4", "frames buffered between two pipeline threads"},
+      {"checkpoint.every_frames", T::kInt, "0",
+       "write a checkpoint to OUT/checkpoint after every N frames read; 0 = never"},
+      {"checkpoint.keep", T::kBool, "false",
+       "keep the checkpoint after a complete run (it is always kept when interrupted)"},
       {"dense_stereo.max_disparity_px", T::kInt, "128", "SGBM disparity range, full-res pixels"},
       {"dense_stereo.block_size_px", T::kInt, "5", "SGBM block edge (odd), pixels"},
       {"dense_stereo.downscale", T::kInt, "2", "SGBM at full / downscale resolution"},
@@ -135,6 +139,9 @@ void AddRunCommand(CLI::App* app, RunArgs* args) {
   sub->add_flag("--no-preview", args->no_preview, "Do not render preview.png / trajectory.png");
   sub->add_flag("--print-config", args->print_config,
                 "Print every config key with its default and meaning (YAML), then exit");
+  sub->add_flag("--resume", args->resume,
+                "Continue from the newest checkpoint in OUT/checkpoint (same config and data; "
+                "max_frames may differ)");
   args->command = sub;
 }
 
@@ -192,6 +199,10 @@ int RunRun(const RunArgs& args) {
   o.queue_capacity = static_cast<std::size_t>(std::max(1, config.GetInt("queue_capacity")));
   o.max_frames = static_cast<std::size_t>(NonNegative(config, "max_frames"));
   const int threads = NonNegative(config, "threads");
+  o.checkpoint.every_frames =
+      static_cast<std::size_t>(NonNegative(config, "checkpoint.every_frames"));
+  o.checkpoint.dir = args.out + "/checkpoint";
+  o.checkpoint.resume = args.resume;
 
   DatasetOptions dataset_options;
   dataset_options.camera_preset = args.camera_preset;
@@ -206,6 +217,14 @@ int RunRun(const RunArgs& args) {
       pipeline::TruncationFrom(config, FirstDepth(*reader, o.dense_stereo), &first_frame_noise_m);
   o.grid.use_color = config.GetBool("use_color") && (info.has_color || !info.has_depth);
   EnsureDirectory(args.out);
+  // What a resume must match: every setting that changes the result, and the dataset.
+  for (const auto& [key, value] : config.Values()) {
+    if (key == "max_frames" || key.rfind("checkpoint.", 0) == 0 || key == "threads") continue;
+    o.checkpoint.fingerprint += key + "=" + value + "\n";
+  }
+  o.checkpoint.fingerprint +=
+      "data=" + std::filesystem::absolute(args.data).lexically_normal().string() +
+      "\nframes=" + std::to_string(info.num_frames) + "\n";
 
   std::optional<tbb::global_control> thread_limit;
   if (threads > 0) {
@@ -296,6 +315,8 @@ int RunRun(const RunArgs& args) {
   report["refreshes"] = c.refreshes;
   report["landmarks"] = result.landmarks;
   report["interrupted"] = result.interrupted;
+  report["resumed_at_frame"] = result.resumed_at_frame;
+  report["checkpoints"] = c.checkpoints;
   report["integrator"] = o.integrator;
   report["integrator_parameters"] = mapping::DescribeOptions(o.integrator_options);
   report["voxel_size_m"] = result.grid->voxel_size_m();
@@ -412,9 +433,16 @@ int RunRun(const RunArgs& args) {
       args.out.c_str());
   if (result.interrupted) {
     const int sig = g_signal.load();
-    std::fprintf(stderr, "run: interrupted by %s; outputs cover the frames read so far\n",
-                 sig == SIGTERM ? "SIGTERM" : "SIGINT");
+    std::fprintf(
+        stderr, "run: interrupted by %s; outputs cover the frames read so far%s\n",
+        sig == SIGTERM ? "SIGTERM" : "SIGINT",
+        std::filesystem::exists(o.checkpoint.dir + "/CURRENT") ? " (continue with --resume)" : "");
     return sig == SIGTERM ? kExitTerminated : kExitInterrupted;
+  }
+  // A complete run needs its checkpoint no more (the outputs above are written).
+  if (!config.GetBool("checkpoint.keep")) {
+    std::error_code ec;
+    std::filesystem::remove_all(o.checkpoint.dir, ec);
   }
   return c.frames_fused_primary == 0 ? kExitFailure : kExitOk;
 }

@@ -197,19 +197,22 @@ TEST(Pipeline, SuppliedPosesWithoutPosesIsBadInput) {
 
 // Stereo VO on a synthetic street with BA and forced refreshes: every keyframe ends in the final
 // grid, the trajectory is at least as good as odometry alone, and the map lies on the street.
-TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
-  test::TempDir dir;
+// A short synthetic stereo street at half KITTI resolution (45 frames rendered: the street ends
+// with the path, the last views look into the void).
+void MakeStreet(const std::string& dir) {
   synth::SynthOptions so;
   so.scene = synth::SceneKind::kStreet;
   so.trajectory = "walk";
-  so.frames = 45;  // the street ends with the path: 15 frames more than used
+  so.frames = 45;
   so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
   so.format = synth::OutputFormat::kKitti;
   so.image_noise_sigma = 2.0;
-  so.out_dir = dir.path();
+  so.out_dir = dir;
   synth::GenerateSequence(so);
-  const auto reader = OpenDataset(dir.path());
+}
 
+// Stereo VO + BA + refresh after every usable BA on that street, 30 frames.
+PipelineOptions StreetOptions(const std::string& dir) {
   PipelineOptions o;
   o.pose_source = PoseSource::kVo;
   o.integrator = "weighted";
@@ -223,7 +226,22 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   o.ba.local.local_window_keyframes = 5;
   o.refresh.min_translation_m = 1e-4;  // refresh after every usable BA
   o.refresh.min_rotation_deg = 1e-3;
-  o.keyframes.spill_dir = (dir / "spill");
+  o.keyframes.spill_dir = dir + "/spill";
+  return o;
+}
+
+eval::TrajectoryErrors ErrorsAgainstGt(const DatasetReader& reader, const Trajectory& est) {
+  Trajectory gt;
+  const Trajectory all = *reader.Poses();
+  for (std::size_t i = 0; i < est.size(); ++i) gt.Add(all[i].t_ns, all[i].T_w_c);
+  return eval::EvaluateTrajectory(eval::AssociateByIndex(gt, est, false), eval::Alignment::kSe3);
+}
+
+TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
+  test::TempDir dir;
+  MakeStreet(dir.path());
+  const auto reader = OpenDataset(dir.path());
+  const PipelineOptions o = StreetOptions(dir.path());
   Pipeline system(o, *reader);
   const PipelineResult r = system.Run();
   const PipelineCounters& c = r.counters;
@@ -245,14 +263,8 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   EXPECT_EQ(r.keyframe_stats.fused_frames, c.frames_read);
   RecordProperty("swap_stall_p99_ms", std::to_string(r.times.Summary("swap_stall").p99_ms));
 
-  Trajectory gt;
-  const Trajectory all = *reader->Poses();
-  for (std::size_t i = 0; i < 30; ++i) gt.Add(all[i].t_ns, all[i].T_w_c);
-  const auto errors = [&](const Trajectory& est) {
-    return eval::EvaluateTrajectory(eval::AssociateByIndex(gt, est, false), eval::Alignment::kSe3);
-  };
-  const eval::TrajectoryErrors final_errors = errors(r.trajectory);
-  const eval::TrajectoryErrors vo_errors = errors(r.trajectory_vo);
+  const eval::TrajectoryErrors final_errors = ErrorsAgainstGt(*reader, r.trajectory);
+  const eval::TrajectoryErrors vo_errors = ErrorsAgainstGt(*reader, r.trajectory_vo);
   RecordProperty("ate_final_m", std::to_string(final_errors.ate_rmse_m));
   RecordProperty("ate_vo_m", std::to_string(vo_errors.ate_rmse_m));
   EXPECT_LT(final_errors.ate_rmse_m, 0.25);
@@ -264,13 +276,61 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   ASSERT_GT(mesh.vertices.size(), 1000u);
   const Mesh gt_mesh = ReadPly(dir / "gt_mesh.ply");
   Mesh moved = mesh;
-  const Pose T_gt_est = all[0].T_w_c;
+  const Pose T_gt_est = (*reader->Poses())[0].T_w_c;
   for (auto& v : moved.vertices) v = (T_gt_est * v.cast<double>()).cast<float>();
   const eval::SurfaceEvalResult sr = eval::EvaluateSurface(gt_mesh, moved, {});
   RecordProperty("accuracy_mean_m", std::to_string(sr.accuracy.mean_m));
   // 0.2 m voxels, SGBM depth: measured 0.045 m mean (0.043 m when the same run fuses every frame
   // with the ground-truth poses, 0.047 m with VO and no BA/refresh).
   EXPECT_LT(sr.accuracy.mean_m, 0.08);
+}
+
+// VO + BA + refresh resumed from a checkpoint: the tracker, the BA landmarks and the keyframe
+// store continue, every frame ends in the final grid, and the trajectory is as good as one run.
+TEST(Pipeline, StereoStreetResumesFromACheckpoint) {
+  test::TempDir dir;
+  MakeStreet(dir.path());
+  const auto reader = OpenDataset(dir.path());
+  PipelineOptions o = StreetOptions(dir.path());
+  o.checkpoint.every_frames = 10;
+  o.checkpoint.dir = dir / "checkpoint";
+  o.checkpoint.fingerprint = "data=street\n";
+  o.max_frames = 18;  // stops after the checkpoint of frames 0..9 (a run cut short)
+  {
+    Pipeline first(o, *reader);
+    const PipelineResult r = first.Run();
+    EXPECT_EQ(r.counters.checkpoints, 1u);
+  }
+  o.max_frames = 30;
+  o.checkpoint.resume = true;
+  Pipeline resumed(o, *reader);
+  const PipelineResult r = resumed.Run();
+  const PipelineCounters& c = r.counters;
+  EXPECT_EQ(r.resumed_at_frame, 10u);
+  EXPECT_EQ(c.frames_read, 30u);
+  EXPECT_EQ(c.frames_lost, 0u);
+  EXPECT_EQ(c.frames_fused_primary, 30u);
+  EXPECT_EQ(c.frames_in_final_grid, 30u);
+  EXPECT_EQ(c.keyframes_in_final_grid, c.keyframes);
+  EXPECT_EQ(r.keyframe_stats.fused_frames, 30u);
+  ASSERT_EQ(r.trajectory.size(), 30u);
+  const eval::TrajectoryErrors final_errors = ErrorsAgainstGt(*reader, r.trajectory);
+  const eval::TrajectoryErrors vo_errors = ErrorsAgainstGt(*reader, r.trajectory_vo);
+  RecordProperty("ate_final_m", std::to_string(final_errors.ate_rmse_m));
+  RecordProperty("ate_vo_m", std::to_string(vo_errors.ate_rmse_m));
+  // As in the uninterrupted run above: the tracker continued (its odometry is not restarted).
+  EXPECT_LT(vo_errors.ate_rmse_m, 0.25);
+  EXPECT_LT(final_errors.ate_rmse_m, 0.25);
+  EXPECT_LT(final_errors.ate_rmse_m, 1.1 * vo_errors.ate_rmse_m + 0.01);
+
+  // Another fingerprint is refused, naming the key.
+  o.checkpoint.fingerprint = "data=elsewhere\n";
+  try {
+    Pipeline other(o, *reader);
+    ADD_FAILURE() << "expected an InputError";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.context().key, "data");
+  }
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // `dualgrid run` end to end through the CLI: a synthetic room with supplied poses (outputs,
 // report counters, surface accuracy against the GT mesh), SIGINT / SIGTERM (outputs written,
-// exit 130 / 143), and one-line errors for bad configs.
+// exit 130 / 143), checkpoints and --resume (a killed run resumed ends as an uninterrupted one),
+// and one-line errors for bad configs.
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -8,6 +9,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "io/ply.h"
@@ -116,6 +118,61 @@ TEST_F(RunCli, SigintAndSigtermWriteTheOutputsAndExitWithTheDocumentedCode) {
     EXPECT_TRUE(std::filesystem::exists(run_dir + "/mesh.ply"));
     EXPECT_THAT(out, HasSubstr("interrupted by SIG"));
   }
+}
+
+std::string FileBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// Supplied poses are deterministic, so a resumed run must end bit for bit as an uninterrupted
+// one: the same mesh bytes, the same trajectory, the same counters.
+TEST_F(RunCli, AKilledRunResumesFromItsCheckpointToTheSameResult) {
+  std::string out;
+  ASSERT_EQ(
+      RunCommand(Dualgrid() + " synth --scene room --frames 60 --no-mesh --out " + *dir_ / "ck",
+                 &out),
+      0)
+      << out;
+  const std::string common = " run --config " + ConfigPath("synthetic_room.yaml") + " --data " +
+                             *dir_ / "ck" + " --no-preview --set checkpoint.every_frames=10";
+  ASSERT_EQ(RunCommand(Dualgrid() + common + " --out " + *dir_ / "ck_whole", &out), 0) << out;
+  EXPECT_FALSE(std::filesystem::exists(*dir_ / "ck_whole/checkpoint"));  // removed when done
+  const nlohmann::json whole = Json(*dir_ / "ck_whole/report.json");
+  EXPECT_EQ(whole["checkpoints"], 5);  // after frames 10, 20, ..., 50
+
+  // Killed (SIGKILL: nothing runs at exit) once its first checkpoint is on disk, then resumed.
+  const std::string killed = *dir_ / "ck_killed";
+  const std::string script = Dualgrid() + common + " --set checkpoint.keep=true --out " + killed +
+                             " & pid=$!; while [ ! -f " + killed +
+                             "/checkpoint/CURRENT ]; do sleep 0.01; done; kill -KILL $pid; "
+                             "wait $pid; echo rc=$?";
+  RunCommand("sh -c '" + script + "'", &out);
+  RecordProperty("killed_rc", out.substr(out.rfind("rc=") + 3));
+  EXPECT_FALSE(std::filesystem::exists(killed + "/mesh.ply")) << "finished before the kill";
+  ASSERT_EQ(RunCommand(Dualgrid() + common + " --resume --set checkpoint.keep=true --out " + killed,
+                       &out),
+            0)
+      << out;
+  const nlohmann::json resumed = Json(killed + "/report.json");
+  EXPECT_GE(resumed["resumed_at_frame"].get<int>(), 10);
+  for (const char* key : {"frames_read", "frames_fused_primary", "frames_in_final_grid",
+                          "keyframes", "frames_lost", "frames_skipped", "voxels"}) {
+    EXPECT_EQ(resumed[key], whole[key]) << key;
+  }
+  EXPECT_EQ(FileBytes(killed + "/trajectory.tum.txt"),
+            FileBytes(*dir_ / "ck_whole/trajectory.tum.txt"));
+  EXPECT_TRUE(FileBytes(killed + "/mesh.ply") == FileBytes(*dir_ / "ck_whole/mesh.ply"))
+      << "the resumed mesh differs from the uninterrupted one";
+
+  // A resume with other settings is refused naming the key; without a checkpoint, naming CURRENT.
+  EXPECT_EQ(
+      RunCommand(Dualgrid() + common + " --resume --set voxel_size_m=0.05 --out " + killed, &out),
+      2);
+  EXPECT_THAT(out, HasSubstr("voxel_size_m"));
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  EXPECT_EQ(RunCommand(Dualgrid() + common + " --resume --out " + *dir_ / "ck_none", &out), 2);
+  EXPECT_THAT(out, HasSubstr("CURRENT"));
 }
 
 TEST_F(RunCli, BadConfigIsOneLineNamingTheKey) {
