@@ -20,3 +20,5 @@ ba:
 refresh:
   enabled: true
   min_translation_m: 0.2
+checkpoint:
+  every_frames: 500       # a checkpoint every 500 frames; continue a killed run with --resume
