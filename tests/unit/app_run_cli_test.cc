@@ -86,10 +86,13 @@ TEST_F(RunCli, SyntheticRoomWithSuppliedPosesEndToEnd) {
   EXPECT_THAT(out, HasSubstr("final grid holds 20 frames"));
 }
 
-// Starts a run in the background, sends `signal` after `delay_s`, returns the exit code.
-int RunAndSignal(const std::string& args, const char* signal, double delay_s, std::string* out) {
-  const std::string script = Dualgrid() + " run " + args + " & pid=$!; sleep " +
-                             std::to_string(delay_s) + "; kill -" + signal +
+// Starts a run in the background, sends `signal` once its first checkpoint is on disk (so the
+// handlers are installed and most frames are still to come), returns the exit code.
+int RunAndSignal(const std::string& args, const std::string& out_dir, const char* signal,
+                 std::string* out) {
+  const std::string script = Dualgrid() + " run " + args + " --out " + out_dir +
+                             " & pid=$!; while [ ! -f " + out_dir +
+                             "/checkpoint/CURRENT ]; do sleep 0.01; done; kill -" + signal +
                              " $pid; wait $pid; echo rc=$?";
   RunCommand("sh -c '" + script + "'", out);
   const auto pos = out->rfind("rc=");
@@ -107,16 +110,19 @@ TEST_F(RunCli, SigintAndSigtermWriteTheOutputsAndExitWithTheDocumentedCode) {
     const std::string run_dir = *dir_ / (std::string("signal_") + signal);
     const int rc =
         RunAndSignal("--config " + ConfigPath("synthetic_room.yaml") + " --data " + *dir_ / "long" +
-                         " --out " + run_dir + " --set integrator=rfusion --no-preview",
-                     signal, 1.0, &out);
+                         " --set integrator=rfusion --set checkpoint.every_frames=5 "
+                         "--no-preview",
+                     run_dir, signal, &out);
     const nlohmann::json r = Json(run_dir + "/report.json");
-    if (!r["interrupted"].get<bool>()) GTEST_SKIP() << "100 frames were fused within 1 s";
+    EXPECT_TRUE(r["interrupted"].get<bool>()) << out;
     EXPECT_EQ(rc, code) << signal << ": " << out;
     EXPECT_LT(r["frames_read"].get<int>(), 100);
     EXPECT_EQ(r["frames_fused_primary"], r["frames_read"]);
     EXPECT_EQ(Lines(run_dir + "/trajectory.tum.txt"), r["frames_read"].get<std::size_t>());
     EXPECT_TRUE(std::filesystem::exists(run_dir + "/mesh.ply"));
     EXPECT_THAT(out, HasSubstr("interrupted by SIG"));
+    EXPECT_THAT(out, HasSubstr("continue with --resume"));
+    EXPECT_TRUE(std::filesystem::exists(run_dir + "/checkpoint/CURRENT"));  // kept
   }
 }
 
