@@ -1,11 +1,15 @@
 #include "mapping/tsdf_grid.h"
 
+#include <openvdb/io/Stream.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <stdexcept>
 #include <utility>
 
@@ -173,10 +177,17 @@ void TsdfGrid::Save(const std::string& path) const {
   static std::atomic<unsigned long> counter{0};
   const std::string tmp =
       path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
+  // Through our own stream: openvdb::io::File does not check its stream, so a full disk left a
+  // truncated file that was renamed into place as if complete (found by the run's
+  // file-size-limit test). io::File reads what io::Stream writes.
   try {
-    openvdb::io::File file(tmp);
-    file.write(grids, meta);
-    file.close();
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error(std::string("cannot create: ") + std::strerror(errno));
+    openvdb::io::Stream(out).write(grids, meta);
+    out.flush();
+    if (!out) throw std::runtime_error(std::string("write failed: ") + std::strerror(errno));
+    out.close();
+    if (!out) throw std::runtime_error(std::string("close failed: ") + std::strerror(errno));
   } catch (const std::exception& e) {
     std::remove(tmp.c_str());
     throw InputError(path, std::string("cannot write the VDB file: ") + e.what());

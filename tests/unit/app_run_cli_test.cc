@@ -181,6 +181,38 @@ TEST_F(RunCli, AKilledRunResumesFromItsCheckpointToTheSameResult) {
   EXPECT_THAT(out, HasSubstr("CURRENT"));
 }
 
+// A write that fails for want of space (a per-file size limit, RLIMIT_FSIZE, between the size of
+// the last checkpoint's grid and the final map.vdb): one clear line naming the file, exit 2, the
+// checkpoint kept, and a resume that completes with the same mesh.
+TEST_F(RunCli, AFullDiskEndsWithOneLineAndTheCheckpointIntact) {
+  std::string out;
+  const std::string common = " run --config " + ConfigPath("synthetic_room.yaml") + " --data " +
+                             *dir_ / "room" +
+                             " --no-preview --set checkpoint.every_frames=5 "
+                             "--set checkpoint.keep=true --out ";
+  const std::string whole = *dir_ / "full_whole";
+  ASSERT_EQ(RunCommand(Dualgrid() + common + whole, &out), 0) << out;
+  const auto last_checkpoint = std::filesystem::file_size(
+      whole + "/checkpoint/" + FileBytes(whole + "/checkpoint/CURRENT").substr(0, 6) +
+      "/primary.vdb");
+  const auto final_map = std::filesystem::file_size(whole + "/map.vdb");
+  ASSERT_GT(final_map, last_checkpoint + 100000) << "the map should grow after the checkpoint";
+  const std::uintmax_t limit = (last_checkpoint + final_map) / 2;
+
+  const std::string full = *dir_ / "full_disk";
+  // SIGXFSZ ignored: the write fails with EFBIG, as it would with ENOSPC on a full disk.
+  const int rc = RunCommand("sh -c \"trap '' XFSZ; exec prlimit --fsize=" + std::to_string(limit) +
+                                " " + Dualgrid() + common + full + "\"",
+                            &out);
+  EXPECT_EQ(rc, 2) << out;
+  EXPECT_THAT(out, HasSubstr(full + "/map.vdb"));
+  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  EXPECT_FALSE(std::filesystem::exists(full + "/map.vdb"));  // no truncated file in place
+  EXPECT_TRUE(std::filesystem::exists(full + "/checkpoint/CURRENT"));
+  ASSERT_EQ(RunCommand(Dualgrid() + common + full + " --resume", &out), 0) << out;
+  EXPECT_TRUE(FileBytes(full + "/mesh.ply") == FileBytes(whole + "/mesh.ply"));
+}
+
 TEST_F(RunCli, BadConfigIsOneLineNamingTheKey) {
   std::string out;
   WriteTextFile(*dir_ / "bad.yaml", "pose_source: supplied\nrefresh:\n  enabeld: true\n");
