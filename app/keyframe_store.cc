@@ -690,6 +690,17 @@ std::vector<std::pair<KeyframeId, Pose>> KeyframeStore::Poses(std::uint64_t* ver
   return poses;
 }
 
+std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> KeyframeStore::Covariances()
+    const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> out;
+  out.reserve(state_->entries.size());
+  for (const auto& e : state_->entries) {
+    out.emplace_back(e.info.id, std::make_pair(e.info.covariance, e.info.covariance_ok));
+  }
+  return out;
+}
+
 void KeyframeStore::SetCovariance(KeyframeId id, const Matrix6d& covariance) {
   std::lock_guard<std::mutex> lock(state_->mutex);
   Entry& e = state_->Find(id);

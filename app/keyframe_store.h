@@ -162,6 +162,8 @@ class KeyframeStore {
   std::uint64_t SetPoses(const std::vector<std::pair<KeyframeId, Pose>>& poses);
   /// Current poses by increasing id, and (when non-null) the version they belong to.
   std::vector<std::pair<KeyframeId, Pose>> Poses(std::uint64_t* version = nullptr) const;
+  /// Every keyframe's pose covariance by increasing id (zero and false when not meaningful).
+  std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> Covariances() const;
   /// Sets a keyframe's pose covariance (covariance_ok = true). Throws std::out_of_range.
   void SetCovariance(KeyframeId id, const Matrix6d& covariance);
 

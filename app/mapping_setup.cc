@@ -27,6 +27,9 @@ std::vector<ConfigKey> MappingConfigSchema() {
       {"stereo_disparity_sigma_px", T::kDouble, "0.3", "stereo weight mode: disparity sigma, px"},
       {"stereo_baseline_m", T::kDouble, "0", "stereo weight mode: baseline, metres"},
       {"weight_by_view_angle", T::kBool, "false", "multiply weights by cos(view angle)"},
+      {"pose_aware_weights", T::kBool, "false",
+       "inflate each measurement's variance by its frame's pose uncertainty (ALGORITHMS.md §13; "
+       "run with VO: the tracker's pose covariances)"},
       {"max_weight", T::kDouble, "10000", "W_max, the cap of the accumulated weight"},
       {"min_depth_m", T::kDouble, "0.1", "depths below are ignored, metres"},
       {"max_depth_m", T::kDouble, "10", "depths above are ignored, metres"},
@@ -82,6 +85,7 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   o.stereo_disparity_sigma_px = c.GetDouble("stereo_disparity_sigma_px");
   o.stereo_baseline_m = c.GetDouble("stereo_baseline_m");
   o.weight_by_view_angle = c.GetBool("weight_by_view_angle");
+  o.pose_aware_weights = c.GetBool("pose_aware_weights");
   o.max_weight = c.GetDouble("max_weight");
   o.min_depth_m = c.GetDouble("min_depth_m");
   o.max_depth_m = c.GetDouble("max_depth_m");

@@ -134,6 +134,14 @@ struct RefreshedGrid {
   std::size_t replayed = 0;  ///< frames added to the store after the build started
 };
 
+/// The pose uncertainty passed to the integrators with pose_aware_weights (ALGORITHMS.md §13):
+/// from a meaningful, finite covariance; zero (plain weights) otherwise.
+mapping::PoseUncertainty UncertaintyOf(const mapping::IntegratorOptions& o,
+                                       const optimization::Matrix6d& covariance, bool ok) {
+  if (!o.pose_aware_weights || !ok || !covariance.allFinite()) return {};
+  return mapping::PoseUncertainty::FromCovariance(covariance);
+}
+
 double MovedDeg(const Pose& a, const Pose& b) {
   return RotationAngleRad(a.inverse() * b) * 180.0 / M_PI;
 }
@@ -613,7 +621,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const cv::Mat color = t.color;
       {
         const auto t0 = Clock::now();
-        integrator->Integrate(depth, s.camera, T_w_c, s.primary.get(), color);
+        integrator->Integrate(depth, s.camera, T_w_c, s.primary.get(), color,
+                              UncertaintyOf(o.integrator_options, t.tracking.covariance,
+                                            t.tracking.covariance_ok));
         times.Add("integrate", MsSince(t0));
       }
       ++c.frames_fused_primary;
@@ -947,6 +957,13 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     auto fuse = [&](const std::vector<FusedFrameInfo>& frames,
                     const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
                     std::unordered_map<std::int64_t, Pose>* used) {
+      // Every frame of a keyframe is fused with the keyframe's pose uncertainty.
+      std::unordered_map<std::int64_t, mapping::PoseUncertainty> uncertainty;
+      if (o.integrator_options.pose_aware_weights) {
+        for (const auto& [id, cov] : s.store->Covariances()) {
+          uncertainty[id.value()] = UncertaintyOf(o.integrator_options, cov.first, cov.second);
+        }
+      }
       for (const FusedFrameInfo& f : frames) {
         if (s.failed) return;
         const Pose& T_w_k = poses.at(f.reference.value());
@@ -954,8 +971,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         ++out->fused_frames;
         const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
         if (images->depth.empty()) continue;
+        const auto u = uncertainty.find(f.reference.value());
         integrator->Integrate(images->depth, s.camera, T_w_k * f.T_ref_c, out->grid.get(),
-                              images->color);
+                              images->color,
+                              u != uncertainty.end() ? u->second : mapping::PoseUncertainty{});
         ++out->frames_in_grid;
         if (f.is_keyframe) ++out->keyframes_in_grid;
       }
