@@ -690,8 +690,7 @@ std::vector<std::pair<KeyframeId, Pose>> KeyframeStore::Poses(std::uint64_t* ver
   return poses;
 }
 
-std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> KeyframeStore::Covariances()
-    const {
+std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> KeyframeStore::Covariances() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   std::vector<std::pair<KeyframeId, std::pair<Matrix6d, bool>>> out;
   out.reserve(state_->entries.size());

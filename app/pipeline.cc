@@ -621,9 +621,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const cv::Mat color = t.color;
       {
         const auto t0 = Clock::now();
-        integrator->Integrate(depth, s.camera, T_w_c, s.primary.get(), color,
-                              UncertaintyOf(o.integrator_options, t.tracking.covariance,
-                                            t.tracking.covariance_ok));
+        integrator->Integrate(
+            depth, s.camera, T_w_c, s.primary.get(), color,
+            UncertaintyOf(o.integrator_options, t.tracking.covariance, t.tracking.covariance_ok));
         times.Add("integrate", MsSince(t0));
       }
       ++c.frames_fused_primary;
