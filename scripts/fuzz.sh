@@ -17,7 +17,7 @@ seconds=${1:-30}
 shift || true
 targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
-  targets=(kitti_calib trajectory sevenscenes_pose posed_manifest config ply)
+  targets=(kitti_calib trajectory sevenscenes_pose posed_manifest config ply checkpoint)
 fi
 build_dir=${BUILD_DIR:-build-fuzz}
 jobs=${JOBS:-$(nproc)}

@@ -1,9 +1,9 @@
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -588,21 +588,27 @@ Mesh LargeMesh(std::size_t num_vertices) {
   return m;
 }
 
+// This thread's CPU time, s: unlike wall time it does not grow when other jobs share the cores.
+double ThreadCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 TEST(PlyPerformanceTest, MillionVertexBinaryMeshIsFast) {
   test::TempDir dir;
   const std::string path = dir / "large.ply";
   const Mesh mesh = LargeMesh(1'000'000);
-  using Clock = std::chrono::steady_clock;
-  const auto t0 = Clock::now();
+  const double t0 = ThreadCpuSeconds();
   WritePly(path, mesh);
-  const auto t1 = Clock::now();
+  const double t1 = ThreadCpuSeconds();
   const Mesh back = ReadPly(path);
-  const auto t2 = Clock::now();
-  const double write_s = std::chrono::duration<double>(t1 - t0).count();
-  const double read_s = std::chrono::duration<double>(t2 - t1).count();
-  RecordProperty("write_ms", static_cast<int>(write_s * 1e3));
-  RecordProperty("read_ms", static_cast<int>(read_s * 1e3));
-  std::printf("1M vertices + 2M faces binary PLY (%.1f MB): write %.0f ms, read %.0f ms\n",
+  const double t2 = ThreadCpuSeconds();
+  const double write_s = t1 - t0;
+  const double read_s = t2 - t1;
+  RecordProperty("write_cpu_ms", static_cast<int>(write_s * 1e3));
+  RecordProperty("read_cpu_ms", static_cast<int>(read_s * 1e3));
+  std::printf("1M vertices + 2M faces binary PLY (%.1f MB): write %.0f ms, read %.0f ms CPU\n",
               static_cast<double>(fs::file_size(path)) / 1e6, write_s * 1e3, read_s * 1e3);
   ASSERT_EQ(back.vertices.size(), mesh.vertices.size());
   ASSERT_EQ(back.faces.size(), mesh.faces.size());
@@ -611,7 +617,8 @@ TEST(PlyPerformanceTest, MillionVertexBinaryMeshIsFast) {
   EXPECT_EQ(back.normals[500000], mesh.normals[500000]);
   EXPECT_EQ(back.faces[1999999], mesh.faces[1999999]);
 #if defined(NDEBUG) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-  // Optimised builds only: "well under a second" each (measured ~0.1 s on the dev machine).
+  // Optimised builds only: "well under a second" of CPU each (~0.1 s on the dev machine; wall
+  // time reached 1.8 s with the 2 cores shared by a load of 15, CPU time does not).
   EXPECT_LT(write_s, 1.0);
   EXPECT_LT(read_s, 1.0);
 #endif
