@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -33,6 +34,7 @@
 #include "io/synth/trajectories.h"
 #include "mapping/integrator.h"
 #include "mapping/mesh_extraction.h"
+#include "mapping/rfusion_integrator.h"
 #include "mapping/sorf.h"
 #include "mapping/tsdf_grid.h"
 
@@ -101,6 +103,14 @@ double Percentile(std::vector<double> v, double p) {
   return v[i];
 }
 
+// CPU time of the whole process (all threads), ms: on a shared, loaded machine a fairer
+// measure of work than wall time (which includes the time other jobs hold the cores).
+double ProcessCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 }  // namespace
 
 int RunSorfBench(const BenchArgs& args) {
@@ -160,31 +170,72 @@ int RunIntegrateBench(const BenchArgs& args) {
     depth.push_back(view.depth);
   }
   nlohmann::json j;
-  double weighted_revisit = 0.0;
+  double weighted_revisit = 0.0, weighted_revisit_cpu = 0.0;
   for (const char* name : {"weighted", "rls", "rfusion"}) {
     mapping::TsdfGridOptions grid_options;
     grid_options.voxel_size_m = args.voxel_size_m;
     grid_options.truncation_m = 4.0 * args.voxel_size_m;
     mapping::TsdfGrid grid(grid_options);
     const auto integrator = mapping::MakeIntegrator(name, {});
+    // rfusion also reports where its time goes (mean per revisiting call).
+    const auto* rfusion = dynamic_cast<const mapping::RFusionIntegrator*>(integrator.get());
+    mapping::RFusionStats stage_sum;
     double pass_ms[2] = {0.0, 0.0};
+    double pass_cpu_ms[2] = {0.0, 0.0};
     for (int pass = 0; pass < 2; ++pass) {
-      std::vector<double> ms;
+      std::vector<double> ms, cpu_ms;
       for (std::size_t i = 0; i < depth.size(); ++i) {
+        mapping::RFusionStats stats;
+        const double cpu_start = ProcessCpuMs();
         const auto start = std::chrono::steady_clock::now();
-        integrator->Integrate(depth[i], camera, traj[i].T_w_c, &grid);
+        if (rfusion) {
+          rfusion->IntegrateWithStats(depth[i], camera, traj[i].T_w_c, &grid, {}, &stats);
+        } else {
+          integrator->Integrate(depth[i], camera, traj[i].T_w_c, &grid);
+        }
         ms.push_back(
             std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
                 .count());
+        cpu_ms.push_back(ProcessCpuMs() - cpu_start);
+        if (pass == 1) {
+          stage_sum.prepare_ms += stats.prepare_ms / static_cast<double>(depth.size());
+          stage_sum.measure_ms += stats.measure_ms / static_cast<double>(depth.size());
+          stage_sum.neighbours_ms += stats.neighbours_ms / static_cast<double>(depth.size());
+          stage_sum.rows_ms += stats.rows_ms / static_cast<double>(depth.size());
+          stage_sum.solve_ms += stats.solve_ms / static_cast<double>(depth.size());
+          stage_sum.unknowns += stats.unknowns / depth.size();
+          stage_sum.band_unknowns += stats.band_unknowns / depth.size();
+          stage_sum.terms += stats.terms / depth.size();
+        }
       }
       pass_ms[pass] = Percentile(ms, 50);
+      pass_cpu_ms[pass] = Percentile(cpu_ms, 50);
     }
-    if (std::string(name) == "weighted") weighted_revisit = pass_ms[1];
+    if (std::string(name) == "weighted") {
+      weighted_revisit = pass_ms[1];
+      weighted_revisit_cpu = pass_cpu_ms[1];
+    }
     std::printf(
         "bench integrate: %-8s 640x480 @ %.3f m: median %.1f ms allocating, %.1f ms "
-        "revisiting (%.2fx weighted)\n",
-        name, args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit);
-    j[name] = {{"allocating_median_ms", pass_ms[0]}, {"revisit_median_ms", pass_ms[1]}};
+        "revisiting (%.2fx weighted); CPU time %.1f / %.1f ms (%.2fx)\n",
+        name, args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit,
+        pass_cpu_ms[0], pass_cpu_ms[1], pass_cpu_ms[1] / weighted_revisit_cpu);
+    j[name] = {{"allocating_median_ms", pass_ms[0]},
+               {"revisit_median_ms", pass_ms[1]},
+               {"allocating_median_cpu_ms", pass_cpu_ms[0]},
+               {"revisit_median_cpu_ms", pass_cpu_ms[1]}};
+    if (rfusion) {
+      std::printf(
+          "bench integrate: rfusion revisiting, mean per frame: prepare %.1f ms, measure %.1f, "
+          "neighbours %.1f, rows %.1f, sweeps %.1f; |S| %zu, band %zu, terms %zu\n",
+          stage_sum.prepare_ms, stage_sum.measure_ms, stage_sum.neighbours_ms, stage_sum.rows_ms,
+          stage_sum.solve_ms, stage_sum.unknowns, stage_sum.band_unknowns, stage_sum.terms);
+      j[name]["revisit_stage_mean_ms"] = {{"prepare", stage_sum.prepare_ms},
+                                          {"measure", stage_sum.measure_ms},
+                                          {"neighbours", stage_sum.neighbours_ms},
+                                          {"rows", stage_sum.rows_ms},
+                                          {"sweeps", stage_sum.solve_ms}};
+    }
   }
   if (!args.out.empty()) WriteJson(args.out, j);
   return kExitOk;

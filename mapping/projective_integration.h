@@ -66,9 +66,14 @@ void StampMetadata(const std::string& name, const IntegratorOptions& options, Ts
 /// (ALGORITHMS.md §2: centre -> camera -> nearest pixel, d = Z - p_c.z, skip d < -mu). Colour,
 /// when fused, follows the same gain on every updated voxel: c <- c + K (c_new - c), so it is
 /// defined wherever W > 0 (give colour with every frame or with none).
+///
+/// UpdateBlocksIndexed is the same loop for a rule that needs to know where it is: `update` has
+/// `BeginBlock(b)`, called once per block before its voxels, and
+/// `operator()(b, n, y, w, &D, &W) -> gain` with b the index in `blocks` and n the voxel's index
+/// in the leaf. Blocks are split between threads; one block is never shared.
 template <typename Update>
-void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
-                  const Update& update) {
+void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
+                         const Update& update) {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks.size(), 4), [&](const auto& range) {
     // Local copies: the stores into the voxel buffers could alias anything reached through a
     // reference, which would make the compiler reload every constant per voxel.
@@ -93,6 +98,7 @@ void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
     const Update fuse = update;  // a copy of the (small) rule and its parameters
     for (std::size_t b = range.begin(); b != range.end(); ++b) {
       const BlockRefs& block = blocks[b];
+      fuse.BeginBlock(b);
       const openvdb::Coord o = block.tsdf->origin();
       float* const D = block.tsdf->buffer().data();
       float* const W = block.weight->buffer().data();
@@ -124,7 +130,7 @@ void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
             const float measurement =
                 logistic ? std::tanh(half_k * d) : std::clamp(d * inv_mu, -1.0f, 1.0f);
             const int n = row_offset | z;
-            const float gain = fuse(measurement, w, &D[n], &W[n]);
+            const float gain = fuse(b, n, measurement, w, &D[n], &W[n]);
             updated |= static_cast<std::uint8_t>(1u << z);
             if (C) {
               const std::uint8_t* bgr = color->ptr<std::uint8_t>(vi) + 3 * ui;
@@ -150,6 +156,22 @@ void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
       }
     }
   });
+}
+
+/// A plain rule `update(y, w, &D, &W) -> gain` for UpdateBlocksIndexed.
+template <typename Update>
+struct PlainUpdate {
+  Update update;
+  void BeginBlock(std::size_t /*b*/) const {}
+  float operator()(std::size_t /*b*/, int /*n*/, float y, float w, float* D, float* W) const {
+    return update(y, w, D, W);
+  }
+};
+
+template <typename Update>
+void UpdateBlocks(const PreparedFrame& f, const std::vector<BlockRefs>& blocks,
+                  const Update& update) {
+  UpdateBlocksIndexed(f, blocks, PlainUpdate<Update>{update});
 }
 
 }  // namespace dg::mapping::internal

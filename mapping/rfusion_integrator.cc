@@ -8,8 +8,10 @@
 #include <algorithm>
 #include <array>
 #include <cassert>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <ctime>
 #include <unordered_map>
 #include <vector>
 
@@ -21,50 +23,57 @@ namespace dg::mapping {
 namespace {
 
 constexpr int kVoxels = kBlockDim * kBlockDim * kBlockDim;  // 512
-// Voxel flags: bits 0-1 state, bit 2 clamped, bits 3-5 the kept difference term centred here
-// on axis x, y, z.
-constexpr std::uint8_t kUnobserved = 0;
-constexpr std::uint8_t kConstant = 1;  ///< observed, not updated by the frame (grid value)
-constexpr std::uint8_t kUnknown = 2;   ///< in S
-constexpr std::uint8_t kStateMask = 3;
-constexpr std::uint8_t kClamped = 4;
-constexpr std::uint8_t kTermBit0 = 8;
+// Voxel masks of a block: one byte per z-row of 8 voxels, row = x * 8 + y, bit z (the layout of
+// OpenVDB's value masks, so LocalIndex(x, y, z) = 8 * row + z).
+constexpr int kRows = kBlockDim * kBlockDim;  // 64
+using RowMask = std::array<std::uint8_t, kRows>;
 
 inline int LocalIndex(int x, int y, int z) {
   return (x << (2 * kBlockLog2Dim)) | (y << kBlockLog2Dim) | z;
 }
 
-// A band voxel (in a kept difference term) and its Gauss-Seidel row, see step 6.
+// A band voxel (in a kept difference term) and its Gauss-Seidel row, see step 4, with every
+// coefficient divided by A_vv: x_GS = r + sum_a own_a (x_lo + x_hi) + lo_a (2 x_lo - x_lo2) +
+// hi_a (2 x_hi - x_hi2).
 struct BandVoxel {
-  std::uint16_t padded;  ///< index in the block's padded 12^3 copy
-  std::uint16_t local;   ///< index in the block
-  float rhs;             ///< W xbar + w y
-  float inv_diag;        ///< 1 / A_vv
-  float lambda_own[3];   ///< 2 lambda_v of the term centred at v, per axis (or 0)
-  float lambda_lo[3];    ///< lambda of the term centred at v - e_a (or 0)
-  float lambda_hi[3];    ///< lambda of the term centred at v + e_a (or 0)
+  std::uint16_t padded;   ///< index in the block's padded 12^3 copy
+  std::uint8_t own_axes;  ///< bit a: the term on axis a centred at v is kept
+  std::uint8_t unused = 0;
+  float r;      ///< (W xbar + w y) / A_vv
+  float own;    ///< 2 lambda_v / A_vv (for the axes of own_axes)
+  float lo[3];  ///< lambda of the term centred at v - e_a / A_vv (or 0)
+  float hi[3];  ///< lambda of the term centred at v + e_a / A_vv (or 0)
+};
+static_assert(sizeof(BandVoxel) == 36, "the sweeps stream the band rows: keep them small");
+
+// What the solve keeps of a voxel of S.
+struct VoxelRow {
+  float wsum;    ///< W + w
+  float rhs;     ///< W xbar + w y
+  float lambda;  ///< lambda_v
 };
 
-// One block of the solve: a block the frame updates (index < frame_blocks, with rhs, lambda and
-// wsum) or an observed grid block beside one (constants).
+// One block of the solve: a block the frame updates (index < frame_blocks) or an observed grid
+// block beside one (constants).
 struct SolveBlock {
   openvdb::Coord origin;
   std::array<int, 6> neighbour;  ///< -x, +x, -y, +y, -z, +z (or -1)
   internal::BlockRefs refs;      ///< the frame's leaves (frame blocks)
-  // rhs and lambda live in the block's leaf buffers (tsdf and weight) between the measurement
-  // pass and the write-back, which saves 4 KB of scratch memory per block and frame.
-  float* rhs = nullptr;     ///< W xbar + w y (the tsdf leaf buffer; frame blocks)
-  float* lambda = nullptr;  ///< lambda_v = lambda0 w_ref / (w_ref + W_v) (the weight leaf buffer)
-  std::array<float, kVoxels> x;  ///< iterate (unknowns) or constant grid value
-  std::array<std::uint8_t, kVoxels> flags;
+  /// The block's values: the leaf's D, which holds the iterate for the voxels of S (frame blocks)
+  /// and the grid value elsewhere.
+  const float* x = nullptr;
+  RowMask in_s;    ///< voxels of S (frame blocks; none in constant blocks)
+  RowMask usable;  ///< observed (before or now) and not clamped
+  RowMask centre;  ///< in S, not clamped, lambda > 0: may centre a term
 };
 
-// Per frame block: the weighted update's denominator and the band rows.
+// Per frame block: the system's diagonal data and the band rows.
 struct FrameBlockData {
-  std::array<float, kVoxels> wsum;  ///< W + w
-  std::vector<BandVoxel> band;      ///< the block's band voxels in index order
-  std::size_t unknowns = 0;         ///< voxels of S in the block
-  std::size_t terms = 0;            ///< kept difference terms centred in the block
+  std::array<VoxelRow, kVoxels> row;  ///< voxels of S
+  std::array<RowMask, 3> terms_on;    ///< per axis: the voxels centring a kept term on it
+  std::vector<BandVoxel> band;        ///< the block's band voxels, in colour order (step 4)
+  std::size_t unknowns = 0;           ///< voxels of S in the block
+  std::size_t terms = 0;              ///< kept difference terms centred in the block
 };
 
 // Scratch memory of one frame's solve, kept per calling thread so that a live map does not
@@ -74,7 +83,6 @@ struct Workspace {
   std::vector<SolveBlock> blocks;  ///< [0, block_count): frame blocks, then constant neighbours
   std::size_t block_count = 0;
   std::vector<FrameBlockData> frame;  ///< [0, frame_blocks)
-  std::vector<TsdfLeaf::NodeMaskType> old_masks;
   std::unordered_map<std::uint64_t, int> index;
   std::array<std::vector<std::size_t>, 2> parity;
 
@@ -97,6 +105,42 @@ inline std::uint64_t OriginKey(const openvdb::Coord& o) {
            ((std::uint64_t{1} << 21) - 1);
   };
   return (axis(o.x()) << 42) | (axis(o.y()) << 21) | axis(o.z());
+}
+
+// Padded index -> local index (interior cells only).
+struct PaddedToLocal {
+  std::array<std::uint16_t, kPadded * kPadded * kPadded> table{};
+  PaddedToLocal() {
+    for (int x = 0; x < kBlockDim; ++x) {
+      for (int y = 0; y < kBlockDim; ++y) {
+        for (int z = 0; z < kBlockDim; ++z) {
+          table[static_cast<std::size_t>(PaddedIndex(x, y, z))] =
+              static_cast<std::uint16_t>(LocalIndex(x, y, z));
+        }
+      }
+    }
+  }
+  std::uint16_t operator[](std::size_t padded) const { return table[padded]; }
+};
+const PaddedToLocal kPaddedToLocal;
+
+inline int Popcount8(std::uint8_t v) { return __builtin_popcount(v); }
+
+// The masks of a block before the frame: observed = the leaf's value mask, usable = observed and
+// |D| < 1 - eps; nothing in S yet.
+void ObservedMasks(const TsdfLeaf::NodeMaskType& mask, const float* D, float clamp_limit,
+                   SolveBlock* sb) {
+  for (int r = 0; r < kRows; ++r) {
+    const auto observed = mask.template getWord<std::uint8_t>(static_cast<openvdb::Index>(r));
+    unsigned clamped = 0;
+    for (int z = 0; z < kBlockDim; ++z) {
+      clamped |= static_cast<unsigned>(std::abs(D[r * kBlockDim + z]) >= clamp_limit) << z;
+    }
+    const auto rr = static_cast<std::size_t>(r);
+    sb->usable[rr] = static_cast<std::uint8_t>(observed & ~clamped);
+    sb->in_s[rr] = 0;
+    sb->centre[rr] = 0;
+  }
 }
 
 // A voxel reached from (block b, local l) by k steps along `axis` (|k| <= 2 < 8, so it lies in b
@@ -124,72 +168,45 @@ inline std::array<int, 3> LocalCoords(int i) {
   return {i >> (2 * kBlockLog2Dim), (i >> kBlockLog2Dim) & (kBlockDim - 1), i & (kBlockDim - 1)};
 }
 
-// Copies the block's values and two layers of each face neighbour (values of 0 where there is
-// none; never read, the terms need observed voxels) into the padded 12^3 array. Edges and
-// corners of the padding are not used by the axis-aligned stencils and stay unset.
-void FillPadded(const std::vector<SolveBlock>& blocks, const SolveBlock& sb,
-                std::array<float, kPadded * kPadded * kPadded>* pad) {
-  float* p = pad->data();
+// Copies a per-voxel array of the block (`data(block)`, the iterate x) and two layers of each face
+// neighbour (`none` where there is none; never read as data, the terms need observed voxels)
+// into the padded 12^3 array. Edges and corners of the padding are not used by the
+// axis-aligned stencils and stay unset.
+template <typename T, typename Data>
+void FillPadded(const std::vector<SolveBlock>& blocks, const SolveBlock& sb, const Data& data,
+                T none, T* p) {
+  const T* own = data(sb);
   for (int x = 0; x < kBlockDim; ++x) {
     for (int y = 0; y < kBlockDim; ++y) {
-      std::copy_n(sb.x.data() + LocalIndex(x, y, 0), kBlockDim, p + PaddedIndex(x, y, 0));
+      std::copy_n(own + LocalIndex(x, y, 0), kBlockDim, p + PaddedIndex(x, y, 0));
     }
   }
   for (int side = 0; side < 2; ++side) {
+    const int nx = sb.neighbour[static_cast<std::size_t>(side)];
+    const int ny = sb.neighbour[static_cast<std::size_t>(2 + side)];
+    const int nz = sb.neighbour[static_cast<std::size_t>(4 + side)];
+    const T* sx = nx < 0 ? nullptr : data(blocks[static_cast<std::size_t>(nx)]);
+    const T* sy = ny < 0 ? nullptr : data(blocks[static_cast<std::size_t>(ny)]);
+    const T* sz = nz < 0 ? nullptr : data(blocks[static_cast<std::size_t>(nz)]);
     for (int k = 1; k <= kHalo; ++k) {
       const int pc = side == 0 ? -k : kBlockDim - 1 + k;  // padded coordinate along the axis
       const int lc = side == 0 ? kBlockDim - k : k - 1;   // the neighbour's local coordinate
-      const int nx = sb.neighbour[static_cast<std::size_t>(side)];
-      const int ny = sb.neighbour[static_cast<std::size_t>(2 + side)];
-      const int nz = sb.neighbour[static_cast<std::size_t>(4 + side)];
-      const float* sx = nx < 0 ? nullptr : blocks[static_cast<std::size_t>(nx)].x.data();
-      const float* sy = ny < 0 ? nullptr : blocks[static_cast<std::size_t>(ny)].x.data();
-      const float* sz = nz < 0 ? nullptr : blocks[static_cast<std::size_t>(nz)].x.data();
       for (int s = 0; s < kBlockDim; ++s) {
-        float* px = p + PaddedIndex(pc, s, 0);
-        float* py = p + PaddedIndex(s, pc, 0);
+        T* px = p + PaddedIndex(pc, s, 0);
+        T* py = p + PaddedIndex(s, pc, 0);
         if (sx) {
           std::copy_n(sx + LocalIndex(lc, s, 0), kBlockDim, px);
         } else {
-          std::fill_n(px, kBlockDim, 0.0f);
+          std::fill_n(px, kBlockDim, none);
         }
         if (sy) {
           std::copy_n(sy + LocalIndex(s, lc, 0), kBlockDim, py);
         } else {
-          std::fill_n(py, kBlockDim, 0.0f);
+          std::fill_n(py, kBlockDim, none);
         }
         for (int t = 0; t < kBlockDim; ++t) {
-          p[PaddedIndex(s, t, pc)] = sz ? sz[LocalIndex(s, t, lc)] : 0.0f;
+          p[PaddedIndex(s, t, pc)] = sz ? sz[LocalIndex(s, t, lc)] : none;
         }
-      }
-    }
-  }
-}
-
-// As FillPadded for any per-voxel quantity get(block, local index), one layer of padding,
-// `none` where there is no neighbour block.
-template <typename T, typename Get>
-void FillPaddedOneLayer(const std::vector<SolveBlock>& blocks, const SolveBlock& sb, const Get& get,
-                        T none, T* p) {
-  for (int x = 0; x < kBlockDim; ++x) {
-    for (int y = 0; y < kBlockDim; ++y) {
-      for (int z = 0; z < kBlockDim; ++z) p[PaddedIndex(x, y, z)] = get(sb, LocalIndex(x, y, z));
-    }
-  }
-  for (int side = 0; side < 2; ++side) {
-    const int pc = side == 0 ? -1 : kBlockDim;
-    const int lc = side == 0 ? kBlockDim - 1 : 0;
-    const int n[3] = {sb.neighbour[static_cast<std::size_t>(side)],
-                      sb.neighbour[static_cast<std::size_t>(2 + side)],
-                      sb.neighbour[static_cast<std::size_t>(4 + side)]};
-    for (int s = 0; s < kBlockDim; ++s) {
-      for (int t = 0; t < kBlockDim; ++t) {
-        p[PaddedIndex(pc, s, t)] =
-            n[0] < 0 ? none : get(blocks[static_cast<std::size_t>(n[0])], LocalIndex(lc, s, t));
-        p[PaddedIndex(s, pc, t)] =
-            n[1] < 0 ? none : get(blocks[static_cast<std::size_t>(n[1])], LocalIndex(s, lc, t));
-        p[PaddedIndex(s, t, pc)] =
-            n[2] < 0 ? none : get(blocks[static_cast<std::size_t>(n[2])], LocalIndex(s, t, lc));
       }
     }
   }
@@ -202,7 +219,7 @@ void ParallelOver(std::size_t n, const Fn& fn) {
   });
 }
 
-// 6'. Exact reference: assemble A = diag(W + w) + D^T Lambda D term by term over all of S and
+// 5'. Exact reference: assemble A = diag(W + w) + D^T Lambda D term by term over all of S and
 // solve by sparse LDLT (double precision); the result replaces x of the frame's unknowns.
 void SolveExact(Workspace& ws, std::size_t frame_blocks) {
   std::vector<SolveBlock>& blocks = ws.blocks;
@@ -211,7 +228,7 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
   for (std::size_t b = 0; b < frame_blocks; ++b) {
     ids[b].assign(kVoxels, -1);
     for (int i = 0; i < kVoxels; ++i) {
-      if ((blocks[b].flags[static_cast<std::size_t>(i)] & kStateMask) == kUnknown) {
+      if (blocks[b].in_s[static_cast<std::size_t>(i >> 3)] & (1u << (i & 7))) {
         ids[b][static_cast<std::size_t>(i)] = n++;
       }
     }
@@ -222,9 +239,10 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
                : -1;
   };
   auto term = [&](const Loc& c, int axis) {
-    return c.block >= 0 &&
-           (blocks[static_cast<std::size_t>(c.block)].flags[static_cast<std::size_t>(c.index)] &
-            (kTermBit0 << axis));
+    return c.block >= 0 && static_cast<std::size_t>(c.block) < frame_blocks &&
+           (ws.frame[static_cast<std::size_t>(c.block)]
+                .terms_on[static_cast<std::size_t>(axis)][static_cast<std::size_t>(c.index >> 3)] &
+            (1u << (c.index & 7)));
   };
   std::vector<Eigen::Triplet<double>> triplets;
   Eigen::VectorXd rhs(n);
@@ -232,8 +250,8 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
     for (int i = 0; i < kVoxels; ++i) {
       const int id = ids[b][static_cast<std::size_t>(i)];
       if (id < 0) continue;
-      triplets.emplace_back(id, id, ws.frame[b].wsum[static_cast<std::size_t>(i)]);
-      rhs[id] = blocks[b].rhs[static_cast<std::size_t>(i)];
+      triplets.emplace_back(id, id, ws.frame[b].row[static_cast<std::size_t>(i)].wsum);
+      rhs[id] = ws.frame[b].row[static_cast<std::size_t>(i)].rhs;
     }
   }
   for (std::size_t b = 0; b < frame_blocks; ++b) {
@@ -242,7 +260,7 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
       const std::array<int, 3> l = LocalCoords(i);
       for (int a = 0; a < 3; ++a) {
         if (!term(centre, a)) continue;
-        const double lam = blocks[b].lambda[static_cast<std::size_t>(i)];
+        const double lam = ws.frame[b].row[static_cast<std::size_t>(i)].lambda;
         const std::array<Loc, 3> s = {Step(blocks, static_cast<int>(b), l, a, -1), centre,
                                       Step(blocks, static_cast<int>(b), l, a, +1)};
         const std::array<double, 3> c = {1.0, -2.0, 1.0};
@@ -271,7 +289,7 @@ void SolveExact(Workspace& ws, std::size_t frame_blocks) {
   for (std::size_t b = 0; b < frame_blocks; ++b) {
     for (int i = 0; i < kVoxels; ++i) {
       const int id = ids[b][static_cast<std::size_t>(i)];
-      if (id >= 0) blocks[b].x[static_cast<std::size_t>(i)] = static_cast<float>(x[id]);
+      if (id >= 0) blocks[b].refs.tsdf->buffer().data()[i] = static_cast<float>(x[id]);
     }
   }
 }
@@ -304,44 +322,29 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
                             const Pose& T_w_c, TsdfGrid* grid, const cv::Mat& color,
                             RFusionStats* stats, const PoseUncertainty& pose_uncertainty) const {
   assert(grid != nullptr);
+#ifdef DG_RFUSION_CPU_TIMERS  // local profiling only: process CPU time per stage
+  struct Clock {
+    static double now() {
+      timespec ts{};
+      clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+      return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+    }
+  };
+  const auto ms_since = [](double t) { return Clock::now() - t; };
+#else
+  using Clock = std::chrono::steady_clock;
+  const auto ms_since = [](Clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+  };
+#endif
+  RFusionStats local_stats;
+  auto t = Clock::now();
   const internal::PreparedFrame frame =
       internal::PrepareFrame(options_, depth_m, camera, T_w_c, color, *grid, pose_uncertainty);
   const std::vector<internal::BlockRefs> refs = internal::AllocateBlocks(frame, grid);
   const std::size_t frame_blocks = refs.size();
 
-  // A thread_local is not captured by the lambdas below (TBB workers would see their own):
-  // they capture this reference to the calling thread's workspace.
-  thread_local Workspace thread_workspace;
-  Workspace& ws = thread_workspace;
-  ws.block_count = 0;
-  for (std::size_t b = 0; b < frame_blocks; ++b) ws.Add();
-  if (ws.frame.size() < frame_blocks) ws.frame.resize(frame_blocks);
-  ws.old_masks.resize(frame_blocks);
-  std::vector<SolveBlock>& blocks = ws.blocks;
-
-  // 1. Snapshot the prior (D, W) of the frame's blocks into x / wsum and their old observed masks.
-  ParallelOver(frame_blocks, [&](std::size_t b) {
-    SolveBlock& sb = blocks[b];
-    sb.refs = refs[b];
-    sb.origin = refs[b].tsdf->origin();
-    sb.neighbour.fill(-1);
-    std::copy_n(refs[b].tsdf->buffer().data(), kVoxels, sb.x.data());
-    std::copy_n(refs[b].weight->buffer().data(), kVoxels, ws.frame[b].wsum.data());
-    ws.old_masks[b] = refs[b].tsdf->getValueMask();
-  });
-
-  // 2. The measurements (ALGORITHMS.md §2) through the shared scheme: store D = y and W = -w
-  // (w > 0, W >= 0, so W < 0 marks the voxels of S). Colour follows the weighted gain.
-  internal::UpdateBlocks(frame, refs, [](float y, float w, float* D, float* W) {
-    const float gain = w / (*W + w);
-    *D = y;
-    *W = -w;
-    return gain;
-  });
-
-  // 3. Classify every voxel of the frame's blocks; warm start from the weighted result (§3,
-  // computed exactly as WeightedIntegrator does, so lambda0 = 0 reproduces it).
-  RFusionStats local_stats;
+  // λ follows the frame's depth noise (docs/mapping.md "RFusion").
   if (options_.rfusion_noise_knee_voxels > 0.0 && options_.rfusion_lambda0 > 0.0) {
     DepthNoiseEstimateOptions noise_options;
     noise_options.min_depth_m = options_.min_depth_m;
@@ -354,49 +357,103 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
   const float lambda0 = static_cast<float>(options_.rfusion_lambda0 * local_stats.lambda_scale);
   const float w_ref = static_cast<float>(options_.rfusion_reference_weight);
   const float clamp_limit = 1.0f - static_cast<float>(options_.rfusion_clamp_epsilon);
-  ParallelOver(frame_blocks, [&](std::size_t b) {
-    SolveBlock& sb = blocks[b];
-    FrameBlockData& fb = ws.frame[b];
-    float* const D = sb.refs.tsdf->buffer().data();
-    float* const W = sb.refs.weight->buffer().data();
-    sb.rhs = D;  // D[i] = y and W[i] = -w are read before rhs and lambda overwrite them
-    sb.lambda = W;
-    std::size_t unknowns = 0;
-    for (int i = 0; i < kVoxels; ++i) {
-      const auto v = static_cast<std::size_t>(i);
-      if (W[i] < 0.0f) {
-        const float y = D[i], w = -W[i];
-        const float xbar = sb.x[v];
-        const float prior = fb.wsum[v];
-        const float sum = prior + w;
-        const float rhs = prior * xbar + w * y;
-        sb.x[v] = rhs * (1.0f / sum);
-        sb.rhs[v] = rhs;
-        fb.wsum[v] = sum;
-        sb.lambda[v] = lambda0 * w_ref / (w_ref + prior);  // §5
+  const float max_weight = static_cast<float>(options_.max_weight);
+  const bool regularise = lambda0 > 0.0f;
+  local_stats.prepare_ms = ms_since(t);
+
+  // A thread_local is not captured by the lambdas below (TBB workers would see their own):
+  // they capture this reference to the calling thread's workspace.
+  thread_local Workspace thread_workspace;
+  Workspace& ws = thread_workspace;
+  ws.block_count = 0;
+  if (ws.blocks.capacity() < 2 * frame_blocks) ws.blocks.reserve(2 * frame_blocks);
+  for (std::size_t b = 0; b < frame_blocks; ++b) ws.Add();
+  if (ws.frame.size() < frame_blocks) ws.frame.resize(frame_blocks);
+  std::vector<SolveBlock>& blocks = ws.blocks;
+
+  // 1. One pass over the frame's blocks (the shared scheme, ALGORITHMS.md §2). Per block first
+  // the snapshot: the grid values and, from the old value mask, unobserved / constant (clamped
+  // when |D| >= 1 - eps). Then per measured voxel (y, w), now in S: the weighted result (§3,
+  // the same float operations as WeightedIntegrator, so lambda0 = 0 reproduces it bit for bit)
+  // goes to the leaf and is the warm start x; W + w, the right-hand side W xbar + w y and
+  // lambda_v = lambda0 w_ref / (w_ref + W_v) (§5) are kept for the solve, and the voxel is
+  // clamped when |y| or, with W > 0, |xbar| is. W <- min(W + w, W_max) is final here; only D of
+  // the band voxels changes later. Colour follows the weighted gain.
+  t = Clock::now();
+  struct Fuse {
+    SolveBlock* blocks;
+    FrameBlockData* data;
+    const internal::BlockRefs* refs;
+    float lambda0, w_ref, clamp_limit, max_weight;
+    bool regularise;
+    void BeginBlock(std::size_t b) const {
+      SolveBlock& sb = blocks[b];
+      sb.refs = refs[b];
+      sb.origin = refs[b].tsdf->origin();
+      sb.neighbour.fill(-1);
+      const float* D = refs[b].tsdf->buffer().data();
+      sb.x = D;
+      ObservedMasks(refs[b].tsdf->getValueMask(), D, clamp_limit, &sb);
+      data[b].unknowns = 0;
+      data[b].terms = 0;
+      data[b].band.clear();
+    }
+    float operator()(std::size_t b, int n, float y, float w, float* D, float* W) const {
+      const float prior = *W;
+      const float xbar = *D;
+      const float sum = prior + w;
+      const float inv_sum = 1.0f / sum;
+      const float rhs = prior * xbar + w * y;
+      const float x = rhs * inv_sum;
+      *D = x;
+      *W = std::min(sum, max_weight);
+      const auto v = static_cast<std::size_t>(n);
+      SolveBlock& sb = blocks[b];
+      const auto row = static_cast<std::size_t>(n >> 3);
+      const auto bit = static_cast<std::uint8_t>(1u << (n & 7));
+      sb.in_s[row] |= bit;
+      if (regularise) {
+        FrameBlockData& fb = data[b];
+        const float lambda = lambda0 * w_ref / (w_ref + prior);
+        fb.row[v] = VoxelRow{sum, rhs, lambda};
         const bool clamped =
             std::abs(y) >= clamp_limit || (prior > 0.0f && std::abs(xbar) >= clamp_limit);
-        sb.flags[v] = kUnknown | (clamped ? kClamped : 0);
-        ++unknowns;
-      } else if (ws.old_masks[b].isOn(static_cast<openvdb::Index>(i))) {
-        const bool clamped = std::abs(sb.x[v]) >= clamp_limit;
-        sb.flags[v] = kConstant | (clamped ? kClamped : 0);
-      } else {
-        sb.flags[v] = kUnobserved;
+        if (clamped) {
+          sb.usable[row] &= static_cast<std::uint8_t>(~bit);
+        } else {
+          sb.usable[row] |= bit;
+          if (lambda > 0.0f) sb.centre[row] |= bit;
+        }
       }
+      return w * inv_sum;  // the gain w / (W + w)
     }
-    fb.unknowns = unknowns;
-    fb.terms = 0;
-    fb.band.clear();
-  });
+  };
+  internal::UpdateBlocksIndexed(frame, refs,
+                                Fuse{blocks.data(), ws.frame.data(), refs.data(), lambda0, w_ref,
+                                     clamp_limit, max_weight, regularise});
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    std::size_t count = 0;
+    for (const std::uint8_t r : blocks[b].in_s) count += static_cast<std::size_t>(Popcount8(r));
+    ws.frame[b].unknowns = count;
+    local_stats.unknowns += count;
+  }
+  local_stats.measure_ms = ms_since(t);
 
-  // 4. Face neighbours: frame blocks, or grid blocks the frame does not touch (constants).
-  if (lambda0 > 0.0f) {
-    ws.index.clear();
-    ws.index.reserve(frame_blocks * 2);
-    for (std::size_t b = 0; b < frame_blocks; ++b) {
-      ws.index[OriginKey(blocks[b].origin)] = static_cast<int>(b);
-    }
+  if (!regularise) {
+    // No prior: the leaves hold the weighted result already.
+    internal::StampMetadata(Name(), options_, grid);
+    if (stats) *stats = local_stats;
+    return;
+  }
+
+  // 2. Face neighbours: frame blocks, or grid blocks the frame does not touch (constants).
+  t = Clock::now();
+  ws.index.clear();
+  ws.index.reserve(frame_blocks * 2);
+  for (std::size_t b = 0; b < frame_blocks; ++b) {
+    ws.index[OriginKey(blocks[b].origin)] = static_cast<int>(b);
+  }
+  {
     const TsdfGrid::Impl& g = grid->impl();
     openvdb::tree::ValueAccessor<const TsdfTree> acc(g.tsdf->constTree());
     for (std::size_t b = 0; b < frame_blocks; ++b) {
@@ -411,18 +468,8 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
           SolveBlock& sb = ws.Add();  // may move `blocks`' storage: index it again below
           sb.origin = o;
           sb.neighbour.fill(-1);
-          sb.rhs = nullptr;
-          sb.lambda = nullptr;
-          std::copy_n(leaf->buffer().data(), kVoxels, sb.x.data());
-          const TsdfLeaf::NodeMaskType& mask = leaf->getValueMask();
-          for (int i = 0; i < kVoxels; ++i) {
-            const auto v = static_cast<std::size_t>(i);
-            if (!mask.isOn(static_cast<openvdb::Index>(i))) {
-              sb.flags[v] = kUnobserved;
-            } else {
-              sb.flags[v] = kConstant | (std::abs(sb.x[v]) >= clamp_limit ? kClamped : 0);
-            }
-          }
+          sb.x = leaf->buffer().data();
+          ObservedMasks(leaf->getValueMask(), sb.x, clamp_limit, &sb);
           it = ws.index.emplace(key, static_cast<int>(ws.block_count - 1)).first;
         }
         blocks[b].neighbour[static_cast<std::size_t>(n)] = it->second;
@@ -430,95 +477,199 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
     }
   }
 
-  // 5. Kept difference terms (band restriction, ALGORITHMS.md §5 "Measured facts"): centre in S
-  // with lambda > 0, all three stencil voxels observed and none clamped. The stencil's outer
-  // voxels are read from a padded copy of the block's flags (one layer of each face neighbour).
+  local_stats.neighbours_ms = ms_since(t);
+  t = Clock::now();
+  // 3. Kept difference terms (band restriction, ALGORITHMS.md §5 "Measured facts"): centre in S,
+  // unclamped, with lambda > 0, both outer voxels observed and unclamped. 4. The band voxels
+  // (those in a kept term) with their row of A = diag(W + w) + D^T Lambda D: the terms containing
+  // v are centred at v (coefficients 1, -2, 1) or at v -+ e_a (v is their outer voxel). Per axis
+  // lambda_own, lambda_lo, lambda_hi (0 for a dropped term) give
+  // A_vv = W + w + sum_a 4 lambda_own + lambda_lo + lambda_hi and the Gauss-Seidel update below.
+  // Both in one pass per block, on bit masks: the block's masks padded by two layers of its face
+  // neighbours' (one 16-bit word per z-row, bit z + 2) give the terms centred in the block and in
+  // the first layer around it (their lambda_lo / lambda_hi) with a few word operations per row.
+  // The band is listed by colour (x + y + z) mod 3 (local coordinates), then in index order: the
+  // rows couple v only with v +- e_a and v +- 2 e_a, which never share a colour, so the updates
+  // of one colour are independent (no dependency chain from voxel to voxel in the sweep) and the
+  // order is still a Gauss-Seidel order.
   constexpr int kCells = kPadded * kPadded * kPadded;
   constexpr int kStride[3] = {kPadded * kPadded, kPadded, 1};
-  auto flags_of = [](const SolveBlock& n, int i) { return n.flags[static_cast<std::size_t>(i)]; };
-  if (lambda0 > 0.0f) {
-    ParallelOver(frame_blocks, [&](std::size_t b) {
-      SolveBlock& sb = blocks[b];
-      std::array<std::uint8_t, kCells> pad;
-      FillPaddedOneLayer(blocks, sb, flags_of, kUnobserved, pad.data());
-      std::size_t terms = 0;
-      for (int i = 0; i < kVoxels; ++i) {
-        std::uint8_t& f = sb.flags[static_cast<std::size_t>(i)];
-        if ((f & (kStateMask | kClamped)) != kUnknown ||
-            !(sb.lambda[static_cast<std::size_t>(i)] > 0.0f)) {
-          continue;
+  ParallelOver(frame_blocks, [&](std::size_t b) {
+    SolveBlock& sb = blocks[b];
+    FrameBlockData& fb = ws.frame[b];
+    const SolveBlock* nb[6];
+    for (int k = 0; k < 6; ++k) {
+      const int n = sb.neighbour[static_cast<std::size_t>(k)];
+      nb[k] = n < 0 ? nullptr : &blocks[static_cast<std::size_t>(n)];
+    }
+    // Padded masks P[X][Y], X = x + 2, Y = y + 2, bit z + 2.
+    using Padded = std::array<std::array<std::uint16_t, kPadded>, kPadded>;
+    Padded U{}, C{};
+    for (int x = 0; x < kBlockDim; ++x) {
+      for (int y = 0; y < kBlockDim; ++y) {
+        const int r = x * kBlockDim + y;
+        std::uint16_t u = static_cast<std::uint16_t>(sb.usable[static_cast<std::size_t>(r)] << 2);
+        std::uint16_t c = static_cast<std::uint16_t>(sb.centre[static_cast<std::size_t>(r)] << 2);
+        if (nb[4]) {  // -z: its z = 6, 7 -> bits 0, 1
+          u = static_cast<std::uint16_t>(u | (nb[4]->usable[static_cast<std::size_t>(r)] >> 6));
+          c = static_cast<std::uint16_t>(c | (nb[4]->centre[static_cast<std::size_t>(r)] >> 6));
         }
-        const std::array<int, 3> l = LocalCoords(i);
-        const int q = PaddedIndex(l[0], l[1], l[2]);
-        for (int a = 0; a < 3; ++a) {
-          const std::uint8_t lo = pad[static_cast<std::size_t>(q - kStride[a])];
-          const std::uint8_t hi = pad[static_cast<std::size_t>(q + kStride[a])];
-          const bool keep = (lo & kStateMask) != kUnobserved && (hi & kStateMask) != kUnobserved &&
-                            !(lo & kClamped) && !(hi & kClamped);
-          if (keep) {
-            f = static_cast<std::uint8_t>(f | (kTermBit0 << a));
-            ++terms;
+        if (nb[5]) {  // +z: its z = 0, 1 -> bits 10, 11
+          u = static_cast<std::uint16_t>(u |
+                                         ((nb[5]->usable[static_cast<std::size_t>(r)] & 3) << 10));
+          c = static_cast<std::uint16_t>(c |
+                                         ((nb[5]->centre[static_cast<std::size_t>(r)] & 3) << 10));
+        }
+        U[static_cast<std::size_t>(x + 2)][static_cast<std::size_t>(y + 2)] = u;
+        C[static_cast<std::size_t>(x + 2)][static_cast<std::size_t>(y + 2)] = c;
+      }
+    }
+    for (int k = 0; k < 2; ++k) {  // layers X = k (x = k - 2) and X = 10 + k (x = 8 + k)
+      for (int s = 0; s < kBlockDim; ++s) {
+        const auto lo_row = static_cast<std::size_t>((6 + k) * kBlockDim + s);  // -x: x = 6, 7
+        const auto hi_row = static_cast<std::size_t>(k * kBlockDim + s);        // +x: x = 0, 1
+        const auto S = static_cast<std::size_t>(s + 2);
+        if (nb[0]) {
+          U[static_cast<std::size_t>(k)][S] =
+              static_cast<std::uint16_t>(nb[0]->usable[lo_row] << 2);
+          C[static_cast<std::size_t>(k)][S] =
+              static_cast<std::uint16_t>(nb[0]->centre[lo_row] << 2);
+        }
+        if (nb[1]) {
+          U[static_cast<std::size_t>(10 + k)][S] =
+              static_cast<std::uint16_t>(nb[1]->usable[hi_row] << 2);
+          C[static_cast<std::size_t>(10 + k)][S] =
+              static_cast<std::uint16_t>(nb[1]->centre[hi_row] << 2);
+        }
+        const auto lo_col = static_cast<std::size_t>(s * kBlockDim + 6 + k);  // -y: y = 6, 7
+        const auto hi_col = static_cast<std::size_t>(s * kBlockDim + k);      // +y: y = 0, 1
+        if (nb[2]) {
+          U[S][static_cast<std::size_t>(k)] =
+              static_cast<std::uint16_t>(nb[2]->usable[lo_col] << 2);
+          C[S][static_cast<std::size_t>(k)] =
+              static_cast<std::uint16_t>(nb[2]->centre[lo_col] << 2);
+        }
+        if (nb[3]) {
+          U[S][static_cast<std::size_t>(10 + k)] =
+              static_cast<std::uint16_t>(nb[3]->usable[hi_col] << 2);
+          C[S][static_cast<std::size_t>(10 + k)] =
+              static_cast<std::uint16_t>(nb[3]->centre[hi_col] << 2);
+        }
+      }
+    }
+    // Kept terms per axis, padded: T_z at X, Y in [2, 10) for z in [-1, 8] (bits 1..10); T_x at
+    // X in [1, 11), T_y at Y in [1, 11), for z in [0, 8) (bits 2..9).
+    constexpr std::uint16_t kInner = 0x3FC;  // bits 2..9
+    Padded Tx{}, Ty{}, Tz{};
+    for (int X = 1; X < kPadded - 1; ++X) {
+      for (int Y = 1; Y < kPadded - 1; ++Y) {
+        const auto x = static_cast<std::size_t>(X), y = static_cast<std::size_t>(Y);
+        const bool inner_x = X >= 2 && X < 10, inner_y = Y >= 2 && Y < 10;
+        if (!inner_x && !inner_y) continue;
+        const std::uint16_t c = C[x][y];
+        if (inner_y) Tx[x][y] = static_cast<std::uint16_t>(c & U[x - 1][y] & U[x + 1][y] & kInner);
+        if (inner_x) Ty[x][y] = static_cast<std::uint16_t>(c & U[x][y - 1] & U[x][y + 1] & kInner);
+        if (inner_x && inner_y) {
+          const std::uint16_t u = U[x][y];
+          Tz[x][y] = static_cast<std::uint16_t>(c & (u << 1) & (u >> 1) & 0x7FE);
+        }
+      }
+    }
+    std::size_t terms = 0;
+    for (int x = 0; x < kBlockDim; ++x) {
+      for (int y = 0; y < kBlockDim; ++y) {
+        const auto X = static_cast<std::size_t>(x + 2), Y = static_cast<std::size_t>(y + 2);
+        const auto r = static_cast<std::size_t>(x * kBlockDim + y);
+        fb.terms_on[0][r] = static_cast<std::uint8_t>(Tx[X][Y] >> 2);
+        fb.terms_on[1][r] = static_cast<std::uint8_t>(Ty[X][Y] >> 2);
+        fb.terms_on[2][r] = static_cast<std::uint8_t>((Tz[X][Y] & kInner) >> 2);
+        terms +=
+            static_cast<std::size_t>(Popcount8(fb.terms_on[0][r]) + Popcount8(fb.terms_on[1][r]) +
+                                     Popcount8(fb.terms_on[2][r]));
+      }
+    }
+    fb.terms = terms;
+    // lambda of a voxel in padded coordinates, at most one step outside the block along one axis
+    // (only asked where a kept term is centred, so in a frame block).
+    auto lambda_at = [&](int x, int y, int z) {
+      const FrameBlockData* d = &fb;
+      int k = -1;
+      if (x < 0) {
+        k = 0;
+        x += kBlockDim;
+      } else if (x >= kBlockDim) {
+        k = 1;
+        x -= kBlockDim;
+      } else if (y < 0) {
+        k = 2;
+        y += kBlockDim;
+      } else if (y >= kBlockDim) {
+        k = 3;
+        y -= kBlockDim;
+      } else if (z < 0) {
+        k = 4;
+        z += kBlockDim;
+      } else if (z >= kBlockDim) {
+        k = 5;
+        z -= kBlockDim;
+      }
+      if (k >= 0)
+        d = &ws.frame[static_cast<std::size_t>(sb.neighbour[static_cast<std::size_t>(k)])];
+      return d->row[static_cast<std::size_t>(LocalIndex(x, y, z))].lambda;
+    };
+    // Colour masks of a z-row: bits z with z = m (mod 3).
+    constexpr std::uint8_t kColourBits[3] = {0x49, 0x92, 0x24};
+    for (int colour = 0; colour < 3; ++colour) {
+      for (int x = 0; x < kBlockDim; ++x) {
+        for (int y = 0; y < kBlockDim; ++y) {
+          const auto X = static_cast<std::size_t>(x + 2), Y = static_cast<std::size_t>(y + 2);
+          const auto r = static_cast<std::size_t>(x * kBlockDim + y);
+          // Band: in S, not clamped, touched by a kept term (centred at v or at v -+ e_a).
+          const std::uint16_t touched = static_cast<std::uint16_t>(
+              Tx[X][Y] | Tx[X - 1][Y] | Tx[X + 1][Y] | Ty[X][Y] | Ty[X][Y - 1] | Ty[X][Y + 1] |
+              Tz[X][Y] | (Tz[X][Y] << 1) | (Tz[X][Y] >> 1));
+          std::uint32_t bits =
+              static_cast<std::uint32_t>(sb.in_s[r] & sb.usable[r] & (touched >> 2) &
+                                         kColourBits[(colour + 6 - (x + y) % 3) % 3]);
+          while (bits) {
+            const int z = __builtin_ctz(bits);
+            bits &= bits - 1;
+            const int i = LocalIndex(x, y, z);
+            const std::uint16_t zb = static_cast<std::uint16_t>(1u << (z + 2));
+            const VoxelRow& vr = fb.row[static_cast<std::size_t>(i)];
+            const float lam = vr.lambda;
+            BandVoxel v;
+            const float own[3] = {(Tx[X][Y] & zb) ? lam : 0.0f, (Ty[X][Y] & zb) ? lam : 0.0f,
+                                  (Tz[X][Y] & zb) ? lam : 0.0f};
+            const float lo[3] = {(Tx[X - 1][Y] & zb) ? lambda_at(x - 1, y, z) : 0.0f,
+                                 (Ty[X][Y - 1] & zb) ? lambda_at(x, y - 1, z) : 0.0f,
+                                 (Tz[X][Y] & (zb >> 1)) ? lambda_at(x, y, z - 1) : 0.0f};
+            const float hi[3] = {(Tx[X + 1][Y] & zb) ? lambda_at(x + 1, y, z) : 0.0f,
+                                 (Ty[X][Y + 1] & zb) ? lambda_at(x, y + 1, z) : 0.0f,
+                                 (Tz[X][Y] & (zb << 1)) ? lambda_at(x, y, z + 1) : 0.0f};
+            double diag = vr.wsum;
+            for (int a = 0; a < 3; ++a) diag += 4.0 * own[a] + lo[a] + hi[a];
+            const double inv_diag = 1.0 / diag;
+            v.padded = static_cast<std::uint16_t>(PaddedIndex(x, y, z));
+            v.own_axes = static_cast<std::uint8_t>(
+                (own[0] > 0.0f ? 1 : 0) | (own[1] > 0.0f ? 2 : 0) | (own[2] > 0.0f ? 4 : 0));
+            v.r = static_cast<float>(vr.rhs * inv_diag);
+            v.own = static_cast<float>(2.0 * lam * inv_diag);
+            for (int a = 0; a < 3; ++a) {
+              v.lo[a] = static_cast<float>(lo[a] * inv_diag);
+              v.hi[a] = static_cast<float>(hi[a] * inv_diag);
+            }
+            fb.band.push_back(v);
           }
         }
       }
-      ws.frame[b].terms = terms;
-    });
-  }
+    }
+  });
+  for (std::size_t b = 0; b < frame_blocks; ++b) local_stats.terms += ws.frame[b].terms;
+  local_stats.rows_ms = ms_since(t);
 
-  for (std::size_t b = 0; b < frame_blocks; ++b) {
-    local_stats.unknowns += ws.frame[b].unknowns;
-    local_stats.terms += ws.frame[b].terms;
-  }
-
+  t = Clock::now();
   if (local_stats.terms > 0 && !exact) {
-    // 6. The band voxels (those in a kept difference term) with their row of
-    // A = diag(W + w) + D^T Lambda D: terms containing v are centred at v (coefficients 1, -2, 1)
-    // or at v -+ e_a (v is their outer voxel). Per axis lambda_own, lambda_lo, lambda_hi (0 when
-    // the term is dropped) give A_vv = W + w + sum_a 4 lambda_own + lambda_lo + lambda_hi and the
-    // Gauss-Seidel update below.
-    ParallelOver(frame_blocks, [&](std::size_t b) {
-      SolveBlock& sb = blocks[b];
-      FrameBlockData& fb = ws.frame[b];
-      std::array<std::uint8_t, kCells> flags;
-      std::array<float, kCells> lambda;
-      FillPaddedOneLayer(blocks, sb, flags_of, kUnobserved, flags.data());
-      FillPaddedOneLayer(
-          blocks, sb,
-          [](const SolveBlock& n, int i) {
-            return n.lambda ? n.lambda[static_cast<std::size_t>(i)] : 0.0f;
-          },
-          0.0f, lambda.data());
-      for (int i = 0; i < kVoxels; ++i) {
-        // Clamped voxels are in no kept term (band restriction).
-        if ((sb.flags[static_cast<std::size_t>(i)] & (kStateMask | kClamped)) != kUnknown) continue;
-        const std::array<int, 3> l = LocalCoords(i);
-        const int q = PaddedIndex(l[0], l[1], l[2]);
-        BandVoxel v;
-        double diag = fb.wsum[static_cast<std::size_t>(i)];
-        bool any = false;
-        for (int a = 0; a < 3; ++a) {
-          const std::uint8_t bit = static_cast<std::uint8_t>(kTermBit0 << a);
-          const int st = kStride[a];
-          auto at = [&](int cell) {
-            return (flags[static_cast<std::size_t>(cell)] & bit)
-                       ? lambda[static_cast<std::size_t>(cell)]
-                       : 0.0f;
-          };
-          const float own = at(q), lo = at(q - st), hi = at(q + st);
-          v.lambda_own[a] = 2.0f * own;
-          v.lambda_lo[a] = lo;
-          v.lambda_hi[a] = hi;
-          diag += 4.0 * own + lo + hi;
-          any = any || own > 0.0f || lo > 0.0f || hi > 0.0f;
-        }
-        if (!any) continue;
-        v.padded = static_cast<std::uint16_t>(q);
-        v.local = static_cast<std::uint16_t>(i);
-        v.rhs = sb.rhs[static_cast<std::size_t>(i)];
-        v.inv_diag = static_cast<float>(1.0 / diag);
-        fb.band.push_back(v);
-      }
-    });
     for (std::vector<std::size_t>& set : ws.parity) set.clear();
     for (std::size_t b = 0; b < frame_blocks; ++b) {
       local_stats.band_unknowns += ws.frame[b].band.size();
@@ -527,47 +678,44 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
           ((o.x() >> kBlockLog2Dim) + (o.y() >> kBlockLog2Dim) + (o.z() >> kBlockLog2Dim)) & 1;
       if (!ws.frame[b].band.empty()) ws.parity[static_cast<std::size_t>(p)].push_back(b);
     }
+    // 5. rfusion_iterations sweeps: even blocks in parallel, then odd ones (never face-adjacent),
+    // each on a padded copy of its values and two layers of its neighbours', read from the leaves:
+    // D is the iterate (every voxel of S outside the band holds the weighted result since step 1,
+    // band voxels are written back after each block's turn).
     const float omega = static_cast<float>(options_.rfusion_relaxation);
+    const auto x_of = [](const SolveBlock& n) { return n.x; };
     for (int sweep = 0; sweep < options_.rfusion_iterations; ++sweep) {
       for (const std::vector<std::size_t>& set : ws.parity) {
         ParallelOver(set.size(), [&](std::size_t s) {
           const std::size_t b = set[s];
           SolveBlock& sb = blocks[b];
           std::array<float, kCells> pad;
-          FillPadded(blocks, sb, &pad);
-          for (const BandVoxel& v : ws.frame[b].band) {
-            const float* c = pad.data() + v.padded;
-            float acc = v.rhs;
+          FillPadded(blocks, sb, x_of, 0.0f, pad.data());
+          const std::vector<BandVoxel>& band = ws.frame[b].band;
+          float* const xp = pad.data();
+          for (const BandVoxel& v : band) {
+            const float* c = xp + v.padded;
+            float gs = v.r;
             for (int a = 0; a < 3; ++a) {
               const int st = kStride[a];
               const float lo = c[-st], hi = c[st];
-              acc += v.lambda_own[a] * (lo + hi) + v.lambda_lo[a] * (2.0f * lo - c[-2 * st]) +
-                     v.lambda_hi[a] * (2.0f * hi - c[2 * st]);
+              const float own = static_cast<float>((v.own_axes >> a) & 1) * v.own;
+              gs += own * (lo + hi) + v.lo[a] * (2.0f * lo - c[-2 * st]) +
+                    v.hi[a] * (2.0f * hi - c[2 * st]);
             }
             // Successive over-relaxation; omega = 1 is plain Gauss-Seidel.
-            pad[v.padded] += omega * (acc * v.inv_diag - pad[v.padded]);
+            xp[v.padded] += omega * (gs - xp[v.padded]);
           }
-          for (const BandVoxel& v : ws.frame[b].band) sb.x[v.local] = pad[v.padded];
+          float* D = sb.refs.tsdf->buffer().data();
+          for (const BandVoxel& v : band) D[kPaddedToLocal[v.padded]] = xp[v.padded];
         });
       }
     }
   } else if (local_stats.terms > 0) {
-    SolveExact(ws, frame_blocks);
+    SolveExact(ws, frame_blocks);   // writes D of S to the leaves
     local_stats.band_unknowns = 0;  // not separated in the exact solve
   }
-
-  // 8. Write back: D = x, W <- min(W + w, W_max) for the voxels of S.
-  const float max_weight = static_cast<float>(options_.max_weight);
-  ParallelOver(frame_blocks, [&](std::size_t b) {
-    const SolveBlock& sb = blocks[b];
-    float* D = sb.refs.tsdf->buffer().data();
-    float* W = sb.refs.weight->buffer().data();
-    for (int i = 0; i < kVoxels; ++i) {
-      if ((sb.flags[static_cast<std::size_t>(i)] & kStateMask) != kUnknown) continue;
-      D[i] = sb.x[static_cast<std::size_t>(i)];
-      W[i] = std::min(ws.frame[b].wsum[static_cast<std::size_t>(i)], max_weight);
-    }
-  });
+  local_stats.solve_ms = ms_since(t);
   internal::StampMetadata(Name(), options_, grid);
   if (stats) *stats = local_stats;
 }

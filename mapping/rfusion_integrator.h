@@ -37,6 +37,12 @@ struct RFusionStats {
   std::size_t terms = 0;          ///< kept difference terms (centre, axis)
   double noise_sigma_m = 0.0;     ///< the frame's depth noise estimate (0 when not estimated)
   double lambda_scale = 1.0;      ///< lambda / (lambda0 w_ref / (w_ref + W)) of this frame
+  // Wall time of the stages, ms (docs/mapping.md "RFusion", `dualgrid bench integrate`).
+  double prepare_ms = 0.0;     ///< checks, block allocation, noise estimate
+  double measure_ms = 0.0;     ///< snapshot and measurement pass (the weighted result, warm start)
+  double neighbours_ms = 0.0;  ///< the face neighbours of the frame's blocks
+  double rows_ms = 0.0;        ///< kept terms, band rows
+  double solve_ms = 0.0;       ///< the sweeps (or the exact solve) and the write-back
 };
 
 class RFusionIntegrator : public Integrator {
