@@ -111,6 +111,13 @@ double ProcessCpuMs() {
   return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
+// CPU time of the calling thread, ms (SORF runs on one thread).
+double ThreadCpuMs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
+}
+
 }  // namespace
 
 int RunSorfBench(const BenchArgs& args) {
@@ -123,29 +130,33 @@ int RunSorfBench(const BenchArgs& args) {
   synth::OutlierOptions outliers;
   outliers.rate = args.outlier_rate;
   outliers.flying_pixel_probability = 0.0;
-  std::vector<double> ms;
+  std::vector<double> ms, cpu_ms;
   synth::OutlierRemovalScore score;
   for (std::size_t i = 0; i < traj.size(); ++i) {
     cv::Mat depth = synth::Render(scene, camera, traj[i].T_w_c).depth;
     const cv::Mat labels = synth::InjectOutliers(outliers, &rng, &depth);
     cv::Mat filtered = depth.clone();
+    const double cpu_start = ThreadCpuMs();
     const auto start = std::chrono::steady_clock::now();
     sorf.FilterDepth(&filtered, camera, traj[i].T_w_c);
     ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
                      .count());
+    cpu_ms.push_back(ThreadCpuMs() - cpu_start);
     score.Add(depth, filtered, labels);
   }
   const double median = Percentile(ms, 50);
+  const double cpu_median = Percentile(cpu_ms, 50);
   const double recall = score.Recall();
   const double loss = score.InlierLoss();
   std::printf(
-      "bench sorf: 640x480, %zu frames, one thread: median %.2f ms, p95 %.2f ms; outlier "
-      "recall %.4f, inlier loss %.5f (%.1f %% outliers)\n",
-      ms.size(), median, Percentile(ms, 95), recall, loss, 100.0 * args.outlier_rate);
+      "bench sorf: 640x480, %zu frames, one thread: median %.2f ms, p95 %.2f ms (CPU time "
+      "median %.2f ms); outlier recall %.4f, inlier loss %.5f (%.1f %% outliers)\n",
+      ms.size(), median, Percentile(ms, 95), cpu_median, recall, loss, 100.0 * args.outlier_rate);
   if (!args.out.empty()) {
     WriteJson(args.out, {{"frames", ms.size()},
                          {"median_ms", median},
                          {"p95_ms", Percentile(ms, 95)},
+                         {"cpu_median_ms", cpu_median},
                          {"outlier_recall", recall},
                          {"inlier_loss", loss}});
   }

@@ -53,9 +53,17 @@ Sorf::Sorf(const SorfOptions& options) : options_(options) { options_.Check(); }
 SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::vector<float>& depth,
                         double fx) {
   SorfResult result;
-  const std::size_t n = points.size();
-  result.keep.assign(n, 0);
-  if (n == 0) return result;
+  result.keep.resize(points.size());
+  result.removed =
+      FilterPoints(points.data(), depth.data(), points.size(), fx, result.keep.data(),
+                   &result.active_cubes);
+  return result;
+}
+
+std::size_t Sorf::FilterPoints(const Eigen::Vector3f* points, const float* depth, std::size_t n,
+                               double fx, std::uint8_t* keep,
+                               std::vector<Eigen::Vector3i>* active_cubes) {
+  if (n == 0) return 0;
   // Pass 1: count points per cube. Neighbouring pixels mostly share a cube, so the last cube is
   // remembered; the open-addressing table grows to stay at most half full.
   point_key_.resize(n);
@@ -122,17 +130,19 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
     const std::int64_t k = cell.key;
     const std::int64_t x = (k & kMask) - kOffset, y = ((k >> kBits) & kMask) - kOffset,
                        z = ((k >> (2 * kBits)) & kMask) - kOffset;
+    // Stop counting once enough neighbours are active: only the test below uses the count.
+    const int need = options_.min_active_neighbours;
     int active = 0;
-    for (int dz = -1; dz <= 1 && active < options_.min_active_neighbours; ++dz) {
-      for (int dy = -1; dy <= 1; ++dy) {
-        for (int dx = -1; dx <= 1; ++dx) {
+    for (int dz = -1; dz <= 1 && active < need; ++dz) {
+      for (int dy = -1; dy <= 1 && active < need; ++dy) {
+        for (int dx = -1; dx <= 1 && active < need; ++dx) {
           if (dx == 0 && dy == 0 && dz == 0) continue;
           const Cell* nb = find(Pack(x + dx, y + dy, z + dz));
           active += nb && nb->state == 2;
         }
       }
     }
-    if (active >= options_.min_active_neighbours) cell.state = 3;
+    if (active >= need) cell.state = 3;
   }
   // Pass 4: drop 26-connected groups of kept cubes that hold few points.
   auto unpack = [](std::int64_t k) {
@@ -181,49 +191,67 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
       }
     }
   }
-  for (const Cell& cell : table_) {
-    if (cell.state == 2) result.active_cubes.push_back(unpack(cell.key).cast<int>());
+  if (active_cubes) {
+    active_cubes->clear();
+    for (const Cell& cell : table_) {
+      if (cell.state == 2) active_cubes->push_back(unpack(cell.key).cast<int>());
+    }
   }
   last_key = kEmpty;
-  std::uint8_t state = 0;
+  std::uint8_t kept_state = 0;
+  std::size_t removed = 0;
   for (std::size_t p = 0; p < n; ++p) {
     if (point_key_[p] != last_key) {
       last_key = point_key_[p];
-      state = find(last_key)->state;
+      const std::uint8_t s = find(last_key)->state;
+      kept_state = s == 2 || s == 3;
     }
-    const std::uint8_t s = state;
-    result.keep[p] = s == 2 || s == 3;
-    result.removed += !result.keep[p];
+    keep[p] = kept_state;
+    removed += !kept_state;
   }
-  return result;
+  return removed;
 }
 
 std::size_t Sorf::FilterDepth(cv::Mat* depth_m, const Camera& camera, const Pose& T_w_c,
                               std::vector<Eigen::Vector3i>* active_cubes) {
   cv::Mat& depth = *depth_m;
-  points_.clear();
-  depths_.clear();
-  pixels_.clear();
+  const int width = depth.cols, height = depth.rows;
+  const std::size_t pixels = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  // Room for every pixel, filled up to n (no per-point growth checks).
+  if (points_.size() < pixels) {
+    points_.resize(pixels);
+    depths_.resize(pixels);
+    pixels_.resize(pixels);
+    keep_.resize(pixels);
+  }
+  // (u - cx) / fx per column and (v - cy) / fy per row, each rounded to float once: the same
+  // values as computing them per pixel.
+  column_x_.resize(static_cast<std::size_t>(width));
+  for (int u = 0; u < width; ++u) {
+    column_x_[static_cast<std::size_t>(u)] = static_cast<float>((u - camera.cx) / camera.fx);
+  }
   const Eigen::Matrix3f R = T_w_c.linear().cast<float>();
   const Eigen::Vector3f t = T_w_c.translation().cast<float>();
-  for (int v = 0; v < depth.rows; ++v) {
+  std::size_t n = 0;
+  for (int v = 0; v < height; ++v) {
     const float* row = depth.ptr<float>(v);
-    for (int u = 0; u < depth.cols; ++u) {
+    const float y = static_cast<float>((v - camera.cy) / camera.fy);
+    for (int u = 0; u < width; ++u) {
       const float z = row[u];
       if (!(z > 0.0f) || !std::isfinite(z)) continue;
-      const Eigen::Vector3f p_c(static_cast<float>((u - camera.cx) / camera.fx) * z,
-                                static_cast<float>((v - camera.cy) / camera.fy) * z, z);
-      points_.push_back(R * p_c + t);
-      depths_.push_back(z);
-      pixels_.push_back(v * depth.cols + u);
+      const Eigen::Vector3f p_c(column_x_[static_cast<std::size_t>(u)] * z, y * z, z);
+      points_[n] = R * p_c + t;
+      depths_[n] = z;
+      pixels_[n] = v * width + u;
+      ++n;
     }
   }
-  SorfResult r = Filter(points_, depths_, camera.fx);
-  for (std::size_t i = 0; i < pixels_.size(); ++i) {
-    if (!r.keep[i]) depth.ptr<float>(pixels_[i] / depth.cols)[pixels_[i] % depth.cols] = NAN;
+  const std::size_t removed =
+      FilterPoints(points_.data(), depths_.data(), n, camera.fx, keep_.data(), active_cubes);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!keep_[i]) depth.ptr<float>(pixels_[i] / width)[pixels_[i] % width] = NAN;
   }
-  if (active_cubes) *active_cubes = std::move(r.active_cubes);
-  return r.removed;
+  return removed;
 }
 
 }  // namespace dg::mapping

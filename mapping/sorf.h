@@ -56,6 +56,10 @@ class Sorf {
   const SorfOptions& options() const { return options_; }
 
  private:
+  /// Filter on n points: keep[p] = 1 for inliers; returns the number removed.
+  std::size_t FilterPoints(const Eigen::Vector3f* points, const float* depth, std::size_t n,
+                           double fx, std::uint8_t* keep,
+                           std::vector<Eigen::Vector3i>* active_cubes);
   SorfOptions options_;
   // Reused between calls: an open-addressing hash table of cubes.
   struct Cell {
@@ -67,9 +71,11 @@ class Sorf {
   };
   std::vector<Cell> table_;
   std::vector<std::int64_t> point_key_;
-  std::vector<Eigen::Vector3f> points_;
+  std::vector<Eigen::Vector3f> points_;  // FilterDepth's points, depths, pixels, keep flags
   std::vector<float> depths_;
   std::vector<int> pixels_;
+  std::vector<std::uint8_t> keep_;
+  std::vector<float> column_x_;
   std::vector<std::uint32_t> members_;
 };
 
