@@ -358,7 +358,10 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
   const float w_ref = static_cast<float>(options_.rfusion_reference_weight);
   const float clamp_limit = 1.0f - static_cast<float>(options_.rfusion_clamp_epsilon);
   const float max_weight = static_cast<float>(options_.max_weight);
-  const bool regularise = lambda0 > 0.0f;
+  // [choice] A prior below 1e-8 w moves no D by a float ulp (|dx| <~ 4 lambda / w): such frames
+  // (clean depth: its noise estimate is ~1e-7 m, scale ~1e-9) skip the solve and are weighted.
+  constexpr float kNegligibleLambda = 1e-8f;
+  const bool regularise = lambda0 > kNegligibleLambda;
   local_stats.prepare_ms = ms_since(t);
 
   // A thread_local is not captured by the lambdas below (TBB workers would see their own):

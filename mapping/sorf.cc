@@ -54,9 +54,8 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
                         double fx) {
   SorfResult result;
   result.keep.resize(points.size());
-  result.removed =
-      FilterPoints(points.data(), depth.data(), points.size(), fx, result.keep.data(),
-                   &result.active_cubes);
+  result.removed = FilterPoints(points.data(), depth.data(), points.size(), fx, result.keep.data(),
+                                &result.active_cubes);
   return result;
 }
 

@@ -260,6 +260,31 @@ TEST(RFusionIntegrator, LambdaFollowsTheDepthNoise) {
   }
 }
 
+TEST(RFusionIntegrator, CleanDepthIsWeightedBitForBit) {
+  // Clean renders estimate ~1e-7 m of noise: lambda scale ~1e-9, below what moves a float, so
+  // the frame is not solved at all and the grid is the weighted grid exactly.
+  const test::RoomFrames room = test::RenderRoom(Camera{120, 120, 79.5, 59.5, 160, 120}, 3);
+  const IntegratorOptions o;
+  const TsdfGridOptions go = GridOptions(0.02, 0.08);
+  TsdfGrid weighted_grid(go), rfusion_grid(go);
+  auto weighted = MakeIntegrator("weighted", o);
+  RFusionIntegrator rfusion(o);
+  std::size_t terms = 0;
+  for (std::size_t f = 0; f < room.depth.size(); ++f) {
+    weighted->Integrate(room.depth[f], room.camera, room.poses[f], &weighted_grid);
+    RFusionStats stats;
+    rfusion.IntegrateWithStats(room.depth[f], room.camera, room.poses[f], &rfusion_grid, {},
+                               &stats);
+    EXPECT_LT(stats.lambda_scale, 1e-6);
+    terms += stats.terms;
+  }
+  const GridDiff d = Compare(weighted_grid, rfusion_grid);
+  EXPECT_EQ(terms, 0u);
+  EXPECT_EQ(d.missing, 0u);
+  EXPECT_EQ(d.max_dd, 0.0);
+  EXPECT_EQ(d.unequal_weights, 0u);
+}
+
 TEST(RFusionIntegrator, CleanDepthCostsNothing) {
   // ALGORITHMS.md §5: on many clean frames regularisation can only cost; with lambda following
   // the noise, rfusion's mean / p90 error stays within 2 % of weighted (issue target <= 1.02x).
