@@ -687,10 +687,15 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
     // band voxels are written back after each block's turn).
     const float omega = static_cast<float>(options_.rfusion_relaxation);
     const auto x_of = [](const SolveBlock& n) { return n.x; };
+    // Blocks of one parity are independent, so their order within a phase does not change the
+    // result; every other phase runs backwards, starting with the blocks (and neighbours) the
+    // previous phase touched last, which are still in cache.
+    int phase = 0;
     for (int sweep = 0; sweep < options_.rfusion_iterations; ++sweep) {
       for (const std::vector<std::size_t>& set : ws.parity) {
+        const bool backwards = (phase++ & 1) != 0;
         ParallelOver(set.size(), [&](std::size_t s) {
-          const std::size_t b = set[s];
+          const std::size_t b = set[backwards ? set.size() - 1 - s : s];
           SolveBlock& sb = blocks[b];
           std::array<float, kCells> pad;
           FillPadded(blocks, sb, x_of, 0.0f, pad.data());
