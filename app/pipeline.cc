@@ -2,6 +2,7 @@
 
 #include "app/pipeline.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -108,6 +109,7 @@ struct BaRequest {
   KeyframeId keyframe;  ///< the new keyframe (invalid for the final request)
   std::vector<std::pair<LandmarkId, Eigen::Vector3d>> new_landmarks;  ///< map frame
   bool final = false;
+  Pose T_o_k = Pose::Identity();  ///< the keyframe's odometry pose
 };
 
 struct RefreshRequest {
@@ -172,6 +174,10 @@ struct Pipeline::State {
   std::atomic<bool> failed{false};
 
   std::atomic<bool> ba_abort{false};
+  /// Landmark positions of the newest usable BA in the tracker's odometry frame, for the
+  /// tracking thread to take before its next frame (ba.correct_tracker; under tracker_fix_mutex).
+  std::mutex tracker_fix_mutex;
+  std::vector<tracking::NewLandmark> tracker_fix;
   /// Held by the mapping thread while it derives a new keyframe's pose from its reference and
   /// adds it, and by the BA thread while it writes solved poses back (and moves the keyframes
   /// added meanwhile): a keyframe never chains from a pose that is being replaced.
@@ -312,6 +318,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       t.frame = item->frame;
       const Frame& frame = *item->frame;
       if (tracker) {
+        std::vector<tracking::NewLandmark> fix;
+        {
+          std::lock_guard<std::mutex> lock(s.tracker_fix_mutex);
+          fix.swap(s.tracker_fix);
+        }
+        tracker->CorrectLandmarks(fix);
         const auto t0 = Clock::now();
         t.tracking = tracker->Track(frame);
         s.tracking_times.Add("track", MsSince(t0));
@@ -477,6 +489,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           // Depth (after the filters, below) and colour are added with the images.
           BaRequest request;
           request.keyframe = kf.id;
+          request.T_o_k = t.T_o_c;
           const Pose T_w_o = T_w_new * t.T_o_c.inverse();
           for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
             request.new_landmarks.emplace_back(l.id, T_w_o * l.p_w);
@@ -565,6 +578,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     std::unordered_map<std::int64_t, Eigen::Vector3d> landmarks;
     std::unordered_map<std::int64_t, std::vector<optimization::BaObservation>> observations;
     std::unordered_map<std::int64_t, std::vector<std::int64_t>> observers;  // landmark -> kfs
+    std::unordered_map<std::int64_t, Pose> T_o_k;  // odometry pose of each keyframe
     const optimization::BundleAdjuster local(o.ba.local);
     const optimization::BundleAdjuster global(o.ba.global);
     optimization::PinholeParams camera;
@@ -700,6 +714,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       std::optional<tracking::LoopCandidate> loop;
       auto absorb = [&](const BaRequest& r) {
         if (!r.keyframe.valid()) return;
+        T_o_k[r.keyframe.value()] = r.T_o_k;
         KeyframeInfo info = s.store->Info(r.keyframe);
         // The landmarks were placed at the keyframe's insertion pose; it may have moved since.
         const Pose moved_since = info.T_w_c * info.T_w_c_initial.inverse();
@@ -809,9 +824,57 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       ++c.ba_usable;
       s.store->SetPoses(updated);
       for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
+      if (o.ba.correct_tracker) {
+        // The tracker tracks the next frames against the solved landmarks, expressed in its
+        // odometry frame through the snapshot's newest keyframe (the one its current pose chains
+        // from): T_o_w = T_o_k T_w_k^-1 with the solved T_w_k. Without this the tracker keeps
+        // its own unrefined map and the odometry drifts as if there were no BA.
+        const KeyframeId newest = poses.back().first;
+        Pose T_w_newest = poses.back().second;
+        for (const auto& [id, pose] : updated) {
+          if (id == newest) T_w_newest = pose;
+        }
+        const auto it = T_o_k.find(newest.value());
+        if (it != T_o_k.end()) {
+          const Pose T_o_w = it->second * T_w_newest.inverse();
+          std::vector<tracking::NewLandmark> fix;
+          fix.reserve(problem.landmarks.size());
+          for (const auto& l : problem.landmarks) fix.push_back({l.id, T_o_w * l.p_w});
+          std::lock_guard<std::mutex> lock(s.tracker_fix_mutex);
+          s.tracker_fix.insert(s.tracker_fix.end(), fix.begin(), fix.end());
+        }
+      }
       if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
     }
     s.landmarks = landmarks.size();
+    if (!observers.empty()) {
+      // Track lengths (keyframes observing each landmark) and the stereo share: what the BA
+      // has to work with (docs/benchmarks.md "BA and drift").
+      std::vector<std::size_t> lengths;
+      lengths.reserve(observers.size());
+      for (const auto& [id, kfs] : observers) lengths.push_back(kfs.size());
+      std::sort(lengths.begin(), lengths.end());
+      double sum = 0.0;
+      std::size_t three = 0;
+      for (std::size_t n : lengths) {
+        sum += static_cast<double>(n);
+        if (n >= 3) ++three;
+      }
+      std::size_t stereo = 0, total = 0;
+      for (const auto& [id, obs] : observations) {
+        for (const auto& ob : obs) {
+          ++total;
+          if (std::isfinite(ob.u_right)) ++stereo;
+        }
+      }
+      Log().info(
+          "run: landmark tracks: {} landmarks, keyframes per landmark mean {:.2f}, p50 {}, p90 {}, "
+          "max {}, {:.1f} % in >= 3 keyframes; {} observations, {:.1f} % stereo",
+          lengths.size(), sum / static_cast<double>(lengths.size()), lengths[lengths.size() / 2],
+          lengths[lengths.size() * 9 / 10], lengths.back(),
+          100.0 * static_cast<double>(three) / static_cast<double>(lengths.size()), total,
+          total > 0 ? 100.0 * static_cast<double>(stereo) / static_cast<double>(total) : 0.0);
+    }
     if (detector) c.loops_rejected = static_cast<std::size_t>(detector->stats().rejected);
     std::lock_guard<std::mutex> lock(s.slot_mutex);
     s.ba_done = true;

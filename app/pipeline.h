@@ -52,13 +52,22 @@ const char* PoseSourceName(PoseSource source);
 
 struct BaThreadOptions {
   bool enabled = true;  ///< bundle adjustment in the background (needs pose_source vo)
-  /// Local BA after each new keyframe (local_window_keyframes > 0) ...
-  optimization::BaOptions local;
+  /// Local BA after each new keyframe (local_window_keyframes > 0); a solve stopped by the abort
+  /// flag keeps its iterations so far (abort_keeps_progress: discarding them wasted 230 of 314
+  /// solves on the 600-frame synthetic loop) ...
+  optimization::BaOptions local = [] {
+    optimization::BaOptions l;
+    l.abort_keeps_progress = true;
+    return l;
+  }();
   /// ... and a global BA every this many keyframes (0 = never during the run).
   int global_every_keyframes = 0;
   /// A global BA after the last frame, before the final refresh.
   bool global_at_end = true;
   optimization::BaOptions global;
+  /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
+  /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker).
+  bool correct_tracker = true;
   /// A solve that moves a keyframe more than this is not written back (a diverged problem): local
   /// BA, global BA (after the pose graph of a loop has moved the keyframes), metres; degrees.
   double max_local_correction_m = 2.0;

@@ -67,6 +67,10 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
+      {"ba.correct_tracker", T::kBool, "true",
+       "the tracker tracks against the landmark positions of each usable BA"},
+      {"ba.abort_keeps_progress", T::kBool, "true",
+       "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},
       {"loop.enabled", T::kBool, "true",
        "loop closure: place recognition, verification, pose graph, global BA (pose_source vo)"},
       {"loop.vocabulary", T::kString, "",
@@ -169,6 +173,8 @@ int RunRun(const RunArgs& args) {
   o.ba.local.huber_delta = config.GetDouble("ba.huber_delta");
   o.ba.global_every_keyframes = config.GetInt("ba.global_every_keyframes");
   o.ba.global_at_end = config.GetBool("ba.global_at_end");
+  o.ba.correct_tracker = config.GetBool("ba.correct_tracker");
+  o.ba.local.abort_keeps_progress = config.GetBool("ba.abort_keeps_progress");
   o.ba.global.local_window_keyframes = 0;
   o.ba.global.max_iterations = config.GetInt("ba.global_max_iterations");
   o.ba.global.huber_delta = config.GetDouble("ba.huber_delta");

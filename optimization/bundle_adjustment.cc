@@ -196,7 +196,7 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
   std::unique_ptr<ceres::Manifold> manifold(NewPoseManifold());
   std::unique_ptr<ceres::LossFunction> loss;
   if (options_.huber_delta > 0.0) loss = std::make_unique<ceres::HuberLoss>(options_.huber_delta);
-  internal::AbortCallback abort_callback(abort);
+  internal::AbortCallback abort_callback(abort, options_.abort_keeps_progress);
 
   // Builds a Ceres problem over the observations not rejected, from the current parameters, and
   // solves it. A rejection round builds a new problem (cheaper than removing residual blocks,
@@ -291,12 +291,14 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
   std::vector<char> rejected(used.size(), 0);
   {
     const ceres::Solver::Summary ceres_summary = build_and_solve(rejected);
-    internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+    internal::FillSummary(ceres_summary, abort_callback.fired(), &summary,
+                          options_.abort_keeps_progress);
   }
 
   // Rejection rounds (ORB-SLAM2's local BA): drop observations above the chi-square bound at the
   // solution and solve again from it.
-  for (int round = 0; round < options_.outlier_rounds && summary.usable; ++round) {
+  for (int round = 0; round < options_.outlier_rounds && summary.usable && !abort_callback.fired();
+       ++round) {
     int dropped = 0;
     for (std::size_t u = 0; u < used.size(); ++u) {
       if (rejected[u]) continue;
@@ -313,7 +315,8 @@ BaResult BundleAdjuster::Solve(BaProblem* problem, const std::atomic<bool>* abor
     const SolverSummary first = summary;
     {
       const ceres::Solver::Summary ceres_summary = build_and_solve(rejected);
-      internal::FillSummary(ceres_summary, abort_callback.fired(), &summary);
+      internal::FillSummary(ceres_summary, abort_callback.fired(), &summary,
+                            options_.abort_keeps_progress);
     }
     summary.initial_cost = first.initial_cost;  // over every observation; final: the inliers
     summary.iterations += first.iterations;

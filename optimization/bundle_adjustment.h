@@ -91,6 +91,11 @@ struct BaOptions {
   BaLinearSolver linear_solver = BaLinearSolver::kSparseSchur;
   /// Hand-written Jacobians of the reprojection costs instead of autodiff (same residual).
   bool analytic_jacobians = false;
+  /// A raised abort flag ends the solve at its last accepted iterate, which is kept and written
+  /// back (termination kAborted, usable; no further rejection round) instead of being thrown
+  /// away. Every accepted Levenberg-Marquardt step lowered the cost, so a stopped solve is
+  /// still a better estimate than its start.
+  bool abort_keeps_progress = false;
 
   /// Throws InputError naming the key (ba.<field>) when a value is out of range.
   void Check() const;
@@ -128,7 +133,8 @@ class BundleAdjuster {
 
   /// Optimises `problem` (see the header comment). Poses and landmark positions are written back
   /// into `problem` only when the summary is usable. `abort` may be null; when it becomes true
-  /// (any thread), the solve stops at the next iteration with termination kAborted, unusable.
+  /// (any thread), the solve stops at the next iteration with termination kAborted: unusable
+  /// (nothing written back), or usable with the progress so far when abort_keeps_progress.
   /// Throws InputError when an observation has a non-positive sigma or ids repeat.
   BaResult Solve(BaProblem* problem, const std::atomic<bool>* abort = nullptr) const;
 

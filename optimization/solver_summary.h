@@ -10,7 +10,8 @@ enum class SolveTermination {
   kNotRun,         ///< nothing to optimise (no free parameter, no residual)
   kConverged,      ///< a Ceres tolerance was met
   kMaxIterations,  ///< iteration or time budget used up; the solution is still usable
-  kAborted,        ///< the abort flag was raised (SOLVER_ABORT); parameters not updated
+  kAborted,        ///< the abort flag was raised: parameters not updated (SOLVER_ABORT), or kept
+                   ///< at the last iterate when the caller asked for it (usable then)
   kFailed,         ///< Ceres reported a failure (e.g. the linear solver)
 };
 const char* SolveTerminationName(SolveTermination termination);

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <unordered_map>
 
 #include "core/error.h"
 
@@ -128,6 +129,22 @@ Tracker& Tracker::operator=(Tracker&&) noexcept = default;
 
 const LocalMap& Tracker::map() const { return state_->map; }
 std::int64_t Tracker::landmarks_created() const { return state_->map.created(); }
+
+std::size_t Tracker::CorrectLandmarks(const std::vector<NewLandmark>& positions) {
+  if (positions.empty()) return 0;
+  std::vector<Landmark>& lms = state_->map.landmarks();
+  std::unordered_map<std::int64_t, std::size_t> index;
+  index.reserve(lms.size());
+  for (std::size_t i = 0; i < lms.size(); ++i) index.emplace(lms[i].id.value(), i);
+  std::size_t moved = 0;
+  for (const NewLandmark& p : positions) {
+    const auto it = index.find(p.id.value());
+    if (it == index.end() || !p.p_w.allFinite()) continue;
+    lms[it->second].p_w = p.p_w;
+    ++moved;
+  }
+  return moved;
+}
 
 TrackingResult Tracker::Track(const Frame& frame) {
   ScopedTimer total_timer(&times_, "total");

@@ -135,6 +135,12 @@ class Tracker {
   /// neither, or stereo without a rig.
   TrackingResult Track(const Frame& frame);
 
+  /// Moves landmarks of the local map to new positions in the tracker's (odometry) frame, e.g. a
+  /// bundle adjustment's solution expressed in that frame (app/pipeline.cc): the next frames
+  /// are tracked against the refined map. Ids no longer in the map are ignored; non-finite
+  /// positions are skipped. Returns how many landmarks moved.
+  std::size_t CorrectLandmarks(const std::vector<NewLandmark>& positions);
+
   /// Stage times: features, stereo, match, pose, total (ms per frame).
   const StageTimes& times() const { return times_; }
   const LocalMap& map() const;

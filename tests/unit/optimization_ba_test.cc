@@ -364,6 +364,58 @@ TEST(OptimizationBa, AbortFlagRaisedFromAnotherThreadStopsARunningSolve) {
   }
 }
 
+// abort_keeps_progress (the pipeline's local BA): the flag ends the solve at its last iterate,
+// which is kept. Raised before the start: usable, nothing moves. Raised during the solve (after
+// 1.5 s: the solve to a tolerance of 1e-16 runs much longer): the
+// iterations so far are written back and bring the poses closer to the ground truth.
+TEST(OptimizationBa, AbortWithKeepProgressWritesBackTheIterationsSoFar) {
+  const Scene s = MakeStreet(60, 4000, 1.0, 9);
+  NoiseSpec noise;
+  noise.pose_sigma_m = 0.2;
+  noise.pose_sigma_rad = 1.0 * M_PI / 180.0;
+  noise.point_sigma_m = 0.3;
+  BaOptions options;
+  options.max_iterations = 500;
+  options.function_tolerance = 1e-16;
+  options.abort_keeps_progress = true;
+  {
+    BaProblem p = MakeProblem(s, noise, 10);
+    const BaProblem input = p;
+    std::atomic<bool> abort{true};
+    const BaResult r = BundleAdjuster(options).Solve(&p, &abort);
+    EXPECT_EQ(r.summary.termination, SolveTermination::kAborted);
+    EXPECT_TRUE(r.summary.usable);
+    EXPECT_LE(r.summary.iterations, 1);  // Ceres counts iteration 0 (the start) as a step
+    EXPECT_EQ(r.summary.observations_rejected, 0);  // no rejection round after the abort
+    for (std::size_t k = 0; k < p.keyframes.size(); ++k) {
+      // Written back through the parameter blocks: equal up to the quaternion round trip.
+      EXPECT_LT((p.keyframes[k].T_w_c.matrix() - input.keyframes[k].T_w_c.matrix()).norm(), 1e-9);
+    }
+  }
+  BaProblem p = MakeProblem(s, noise, 10);
+  const BaProblem input = p;
+  std::atomic<bool> abort{false};
+  std::thread raiser([&abort] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    abort.store(true, std::memory_order_release);
+  });
+  const BaResult r = BundleAdjuster(options).Solve(&p, &abort);
+  raiser.join();
+  const PoseErrors before = Errors(input, s, 1), after = Errors(p, s, 1);
+  std::printf(
+      "[ figure ] abort with keep-progress after 1.5 s: %d iterations, cost %.1f -> %.1f, pose "
+      "RMS %.4f -> %.4f m, %.0f ms\n",
+      r.summary.iterations, r.summary.initial_cost, r.summary.final_cost, before.rms_m, after.rms_m,
+      r.summary.time_ms);
+  EXPECT_EQ(r.summary.termination, SolveTermination::kAborted);
+  EXPECT_TRUE(r.summary.usable);
+  EXPECT_LT(r.summary.iterations, options.max_iterations);
+  EXPECT_LE(r.summary.final_cost, r.summary.initial_cost);
+  // The first iteration (evaluation at the start) ends well within 1.5 s: steps were taken.
+  EXPECT_GE(r.summary.iterations, 2);
+  EXPECT_LT(after.rms_m, 0.5 * before.rms_m);
+}
+
 TEST(OptimizationBa, KeyframeCovarianceMatchesTheMonteCarloSpread) {
   const Scene s = MakeStreet(6, 500, 1.0, 11);
   constexpr int kTrials = 50;
