@@ -66,8 +66,11 @@ struct BaThreadOptions {
   bool global_at_end = true;
   optimization::BaOptions global;
   /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
-  /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker).
-  bool correct_tracker = true;
+  /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker). Off by
+  /// default: it halved the BA-only ATE on the 600-frame synthetic loop but made the KITTI-00
+  /// street worse (ATE 0.18 -> 0.24 / 0.35 m in two runs) and the 30-frame test street too
+  /// (docs/benchmarks.md "BA and drift").
+  bool correct_tracker = false;
   /// A solve that moves a keyframe more than this is not written back (a diverged problem): local
   /// BA, global BA (after the pose graph of a loop has moved the keyframes), metres; degrees.
   double max_local_correction_m = 2.0;

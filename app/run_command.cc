@@ -67,7 +67,7 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
-      {"ba.correct_tracker", T::kBool, "true",
+      {"ba.correct_tracker", T::kBool, "false",
        "the tracker tracks against the landmark positions of each usable BA"},
       {"ba.abort_keeps_progress", T::kBool, "true",
        "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},

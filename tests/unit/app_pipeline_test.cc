@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdio>
 #include <stdexcept>
 #include <thread>
 
@@ -249,11 +250,26 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
     return eval::EvaluateTrajectory(eval::AssociateByIndex(gt, est, false), eval::Alignment::kSe3);
   };
   const eval::TrajectoryErrors final_errors = errors(r.trajectory);
-  const eval::TrajectoryErrors vo_errors = errors(r.trajectory_vo);
+  // The run's odometry (trajectory_vo) is tracked against the BA's landmarks
+  // (ba.correct_tracker); VO alone is the same tracker without BA.
+  Trajectory vo_alone;
+  {
+    tracking::Tracker tracker(o.tracker, reader->Info().camera, reader->Info().stereo);
+    for (std::size_t i = 0; i < 30; ++i) {
+      const Frame f = reader->Read(i);
+      vo_alone.Add(f.t_ns, tracker.Track(f).T_w_c);
+    }
+  }
+  const eval::TrajectoryErrors vo_errors = errors(vo_alone);
+  const eval::TrajectoryErrors odometry_errors = errors(r.trajectory_vo);
   RecordProperty("ate_final_m", std::to_string(final_errors.ate_rmse_m));
   RecordProperty("ate_vo_m", std::to_string(vo_errors.ate_rmse_m));
+  RecordProperty("ate_odometry_m", std::to_string(odometry_errors.ate_rmse_m));
+  std::printf("[ figure ] ATE final %.4f m, odometry of the run %.4f m, VO alone %.4f m\n",
+              final_errors.ate_rmse_m, odometry_errors.ate_rmse_m, vo_errors.ate_rmse_m);
   EXPECT_LT(final_errors.ate_rmse_m, 0.25);
   EXPECT_LT(final_errors.ate_rmse_m, 1.1 * vo_errors.ate_rmse_m + 0.01);
+  EXPECT_LT(odometry_errors.ate_rmse_m, 1.1 * vo_errors.ate_rmse_m + 0.01);
 
   // The final (refreshed) map against the street's ground-truth mesh, in the GT frame: the first
   // camera is the world of both (identity at frame 0).

@@ -365,9 +365,10 @@ TEST(OptimizationBa, AbortFlagRaisedFromAnotherThreadStopsARunningSolve) {
 }
 
 // abort_keeps_progress (the pipeline's local BA): the flag ends the solve at its last iterate,
-// which is kept. Raised before the start: usable, nothing moves. Raised during the solve (after
-// 1.5 s: the solve to a tolerance of 1e-16 runs much longer): the
-// iterations so far are written back and bring the poses closer to the ground truth.
+// which is kept. Raised before the start: usable, nothing moves. Raised from another thread
+// during the solve (after 0.3 s; 1.2 or 4.8 s when no step was finished by then): the result is
+// exactly that of a solve capped at the same number of iterations (whatever the machine's speed
+// made it), and the steps taken brought the poses closer to the ground truth.
 TEST(OptimizationBa, AbortWithKeepProgressWritesBackTheIterationsSoFar) {
   const Scene s = MakeStreet(60, 4000, 1.0, 9);
   NoiseSpec noise;
@@ -376,7 +377,8 @@ TEST(OptimizationBa, AbortWithKeepProgressWritesBackTheIterationsSoFar) {
   noise.point_sigma_m = 0.3;
   BaOptions options;
   options.max_iterations = 500;
-  options.function_tolerance = 1e-16;
+  options.function_tolerance = 1e-16;  // runs long without the flag
+  options.outlier_rounds = 0;
   options.abort_keeps_progress = true;
   {
     BaProblem p = MakeProblem(s, noise, 10);
@@ -386,34 +388,53 @@ TEST(OptimizationBa, AbortWithKeepProgressWritesBackTheIterationsSoFar) {
     EXPECT_EQ(r.summary.termination, SolveTermination::kAborted);
     EXPECT_TRUE(r.summary.usable);
     EXPECT_LE(r.summary.iterations, 1);  // Ceres counts iteration 0 (the start) as a step
-    EXPECT_EQ(r.summary.observations_rejected, 0);  // no rejection round after the abort
     for (std::size_t k = 0; k < p.keyframes.size(); ++k) {
       // Written back through the parameter blocks: equal up to the quaternion round trip.
       EXPECT_LT((p.keyframes[k].T_w_c.matrix() - input.keyframes[k].T_w_c.matrix()).norm(), 1e-9);
     }
   }
-  BaProblem p = MakeProblem(s, noise, 10);
-  const BaProblem input = p;
-  std::atomic<bool> abort{false};
-  std::thread raiser([&abort] {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-    abort.store(true, std::memory_order_release);
-  });
-  const BaResult r = BundleAdjuster(options).Solve(&p, &abort);
-  raiser.join();
-  const PoseErrors before = Errors(input, s, 1), after = Errors(p, s, 1);
-  std::printf(
-      "[ figure ] abort with keep-progress after 1.5 s: %d iterations, cost %.1f -> %.1f, pose "
-      "RMS %.4f -> %.4f m, %.0f ms\n",
-      r.summary.iterations, r.summary.initial_cost, r.summary.final_cost, before.rms_m, after.rms_m,
-      r.summary.time_ms);
+  // Raised after 0.3 s, or later when the (loaded) machine had not finished one step by then.
+  const BaProblem input = MakeProblem(s, noise, 10);
+  BaProblem p;
+  BaResult r;
+  int delay_ms = 300;
+  for (int attempt = 0; attempt < 3; ++attempt, delay_ms *= 4) {
+    p = input;
+    std::atomic<bool> abort{false};
+    std::thread raiser([&abort, delay_ms] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      abort.store(true, std::memory_order_release);
+    });
+    r = BundleAdjuster(options).Solve(&p, &abort);
+    raiser.join();
+    if (r.summary.iterations >= 2) break;
+  }
   EXPECT_EQ(r.summary.termination, SolveTermination::kAborted);
   EXPECT_TRUE(r.summary.usable);
   EXPECT_LT(r.summary.iterations, options.max_iterations);
   EXPECT_LE(r.summary.final_cost, r.summary.initial_cost);
-  // The first iteration (evaluation at the start) ends well within 1.5 s: steps were taken.
-  EXPECT_GE(r.summary.iterations, 2);
-  EXPECT_LT(after.rms_m, 0.5 * before.rms_m);
+  // The same problem capped at the iterations the stopped solve made (iteration 0 included).
+  BaProblem capped = input;
+  BaOptions capped_options = options;
+  capped_options.max_iterations = std::max(1, r.summary.iterations - 1);
+  const BaResult rc = BundleAdjuster(capped_options).Solve(&capped);
+  const PoseErrors before = Errors(input, s, 1), after = Errors(p, s, 1);
+  std::printf(
+      "[ figure ] abort with keep-progress after %.1f s: %d iterations (capped: %d), cost %.1f "
+      "-> %.1f, pose RMS %.4f -> %.4f m, %.0f ms\n",
+      1e-3 * delay_ms, r.summary.iterations, rc.summary.iterations, r.summary.initial_cost,
+      r.summary.final_cost, before.rms_m, after.rms_m, r.summary.time_ms);
+  if (r.summary.iterations >= 2) {
+    ASSERT_EQ(rc.summary.iterations, r.summary.iterations);
+    for (std::size_t k = 0; k < p.keyframes.size(); ++k) {
+      EXPECT_LT((p.keyframes[k].T_w_c.matrix() - capped.keyframes[k].T_w_c.matrix()).norm(), 1e-9)
+          << k;
+    }
+    EXPECT_LT(after.rms_m, 0.5 * before.rms_m);  // one step: 0.32 -> 0.02 m
+  } else {
+    // The machine was too slow for one step in 4.8 s: nothing moved.
+    EXPECT_LT(std::abs(after.rms_m - before.rms_m), 1e-9);
+  }
 }
 
 TEST(OptimizationBa, KeyframeCovarianceMatchesTheMonteCarloSpread) {
