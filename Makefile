@@ -5,6 +5,7 @@
 #   make test        build, then run every test with ctest
 #   make build       configure + build only (BUILD_DIR, BUILD_TYPE, DG_WERROR, JOBS overridable)
 #   make test-asan   build with ASan + UBSan (DG_ASAN=ON) in build-asan, run the unit tests there
+#   make test-tsan   build with ThreadSanitizer (DG_TSAN=ON) in build-tsan, run the threaded tests
 #   make fuzz        build the libFuzzer targets (clang-14) in build-fuzz, run each FUZZ_SECONDS
 #   make format      clang-format every C++ file of the project
 #   make clean       remove the build folder
@@ -20,6 +21,13 @@ ASAN_BUILD_DIR ?= build-asan
 ASAN_TARGETS ?= all
 # ctest -E regex of tests left out of the sanitizer run (docs/reliability.md says why).
 ASAN_CTEST_EXCLUDE ?=
+TSAN_BUILD_DIR ?= build-tsan
+# The executables the threaded tests need: the pipeline, queue, keyframe-store and CLI tests, the
+# BA abort test, and the dualgrid binary the CLI tests start (it is TSan-built too).
+TSAN_TARGETS ?= dg_app_tests dg_optimization_tests dualgrid
+# ctest -R regex: every test that starts threads (docs/reliability.md "Sanitizer builds"). A new
+# test that starts std::threads or a Pipeline belongs here.
+TSAN_CTEST_REGEX ?= ^(BoundedQueue|Pipeline|RunCli|RunCliRealData)\.|^KeyframeStoreTest\.Concurrent|^OptimizationBa\.AbortFlag
 FUZZ_SECONDS ?= 30
 
 # ccache: rewrite absolute paths under the checkout, so fresh clones (CI) hit the cache.
@@ -27,7 +35,7 @@ export CCACHE_BASEDIR := $(CURDIR)
 
 SOURCES := $(shell git ls-files '*.cc' '*.h' 2>/dev/null || find core io tracking mapping optimization eval app bench tests -name '*.cc' -o -name '*.h')
 
-.PHONY: all deps configure build test test-asan fuzz demo format clean
+.PHONY: all deps configure build test test-asan test-tsan fuzz demo format clean
 
 all: build
 
@@ -53,6 +61,20 @@ test-asan: deps
 	  ASAN_OPTIONS=abort_on_error=0:detect_leaks=1:strict_string_checks=1 \
 	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
 	  ctest --output-on-failure -j $(JOBS) -E '_NOT_BUILT$(if $(ASAN_CTEST_EXCLUDE),|$(ASAN_CTEST_EXCLUDE))' $(CTEST_ARGS)
+
+# ThreadSanitizer: the first report aborts the process (exit 66), in the test executables and in
+# the dualgrid binary the CLI tests start (the environment is inherited), so a race fails the test.
+# tests/tsan.supp names GDAL-internal frames only. OMP_THREAD_LIMIT=1: CHOLMOD (BA's sparse
+# solver) hands work to an OpenMP team of its own size (num_threads, so OMP_NUM_THREADS alone is
+# ignored) through libgomp's uninstrumented barriers, which TSan reports as races on CHOLMOD's
+# buffers; TBB is serial in this build for the same reason (app/tsan_serial_tbb.cc).
+test-tsan: deps
+	cmake -S . -B $(TSAN_BUILD_DIR) -DCMAKE_BUILD_TYPE=$(BUILD_TYPE) -DDG_WERROR=OFF -DDG_TSAN=ON $(CMAKE_ARGS)
+	cmake --build $(TSAN_BUILD_DIR) -j $(JOBS) --target $(TSAN_TARGETS)
+	cd $(TSAN_BUILD_DIR) && \
+	  TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4 suppressions=$(CURDIR)/tests/tsan.supp" \
+	  OMP_NUM_THREADS=1 OMP_THREAD_LIMIT=1 \
+	  ctest --output-on-failure -j $(JOBS) -R '$(TSAN_CTEST_REGEX)' $(CTEST_ARGS)
 
 fuzz:
 	@scripts/fuzz.sh $(FUZZ_SECONDS)

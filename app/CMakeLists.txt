@@ -12,3 +12,7 @@ target_link_libraries(dualgrid PRIVATE dg_defaults dg::pipeline dg::io dg::track
                       opencv_imgcodecs nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(dualgrid PRIVATE DG_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts"
                                            DG_CONFIGS_DIR="${PROJECT_SOURCE_DIR}/configs")
+# ThreadSanitizer builds: TBB without worker threads (the file says why).
+if(DG_TSAN)
+  target_sources(dualgrid PRIVATE tsan_serial_tbb.cc)
+endif()

@@ -16,8 +16,14 @@ if(DG_ASAN)
                                                -fno-sanitize-recover=undefined)
   target_link_options(dg_defaults INTERFACE -fsanitize=address,undefined)
 endif()
+# ThreadSanitizer (docs/reliability.md "Sanitizer builds"): -g for file:line in the reports; -O2
+# in place of Release's -O3 (TSan's documented range is -O1..-O2: deeper inlining blurs the
+# stacks). Debug keeps -O0; RelWithDebInfo already is -O2 -g. -fdebug-prefix-map keeps absolute
+# paths out of the debug info, so ccache (CCACHE_BASEDIR) also hits from a fresh clone elsewhere.
 if(DG_TSAN)
-  target_compile_options(dg_defaults INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_compile_options(dg_defaults INTERFACE -fsanitize=thread -g -fno-omit-frame-pointer
+                                               -fdebug-prefix-map=${PROJECT_SOURCE_DIR}=.
+                                               $<$<CONFIG:Release>:-O2>)
   target_link_options(dg_defaults INTERFACE -fsanitize=thread)
 endif()
 

@@ -20,6 +20,10 @@ function(dg_add_test_executable name)
     return()
   endif()
   add_executable(${name} ${ARG_SOURCES})
+  if(DG_TSAN)
+    # TBB without worker threads under ThreadSanitizer (app/tsan_serial_tbb.cc says why).
+    target_sources(${name} PRIVATE ${PROJECT_SOURCE_DIR}/app/tsan_serial_tbb.cc)
+  endif()
   target_link_libraries(${name} PRIVATE dg_test_support ${ARG_DEPS} GTest::gtest_main GTest::gmock)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
                        PROPERTIES ENVIRONMENT "DG_BIN_DIR=${PROJECT_BINARY_DIR}/bin")
