@@ -27,7 +27,10 @@ TSAN_BUILD_DIR ?= build-tsan
 TSAN_TARGETS ?= dg_app_tests dg_optimization_tests dualgrid
 # ctest -R regex: every test that starts threads (docs/reliability.md "Sanitizer builds"). A new
 # test that starts std::threads or a Pipeline belongs here.
-TSAN_CTEST_REGEX ?= ^(BoundedQueue|Pipeline|RunCli|RunCliRealData)\.|^KeyframeStoreTest\.Concurrent|^OptimizationBa\.AbortFlag
+TSAN_CTEST_REGEX ?= ^(BoundedQueue|Pipeline|RunCliRealData)\.|^RunCli\.(SyntheticRoom|Sigint)|^KeyframeStoreTest\.Concurrent|^OptimizationBa\.AbortFlag
+# ctest -E regex of threaded tests left out (none here; CI leaves out the slow CLI runs whose
+# threads the in-process tests cover, .ci/run).
+TSAN_CTEST_EXCLUDE ?=
 FUZZ_SECONDS ?= 30
 
 # ccache: rewrite absolute paths under the checkout, so fresh clones (CI) hit the cache.
@@ -74,7 +77,7 @@ test-tsan: deps
 	cd $(TSAN_BUILD_DIR) && \
 	  TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4 suppressions=$(CURDIR)/tests/tsan.supp" \
 	  OMP_NUM_THREADS=1 OMP_THREAD_LIMIT=1 \
-	  ctest --output-on-failure -j $(JOBS) -R '$(TSAN_CTEST_REGEX)' $(CTEST_ARGS)
+	  ctest --output-on-failure -j $(JOBS) -R '$(TSAN_CTEST_REGEX)' $(if $(TSAN_CTEST_EXCLUDE),-E '$(TSAN_CTEST_EXCLUDE)') $(CTEST_ARGS)
 
 fuzz:
 	@scripts/fuzz.sh $(FUZZ_SECONDS)
