@@ -342,9 +342,9 @@ int RunRun(const RunArgs& args) {
   report["wall_s"] = result.wall_s;
   report["frames_per_s"] = result.wall_s > 0 ? c.frames_read / result.wall_s : 0.0;
   nlohmann::json timing;
-  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame",
-                            "ba", "ba_global", "refresh", "replay", "swap_stall", "checkpoint",
-                            "mesh"}) {
+  for (const char* stage :
+       {"read", "track", "dense_stereo", "filter", "integrate", "store_frame", "ba", "ba_global",
+        "refresh", "replay", "swap_stall", "checkpoint", "mesh"}) {
     timing[stage] = TimingJson(times.Summary(stage));
   }
   report["timing_ms"] = timing;
