@@ -18,6 +18,7 @@
 #include "io/ply.h"
 #include "io/synth/generator.h"
 #include "mapping/mesh_extraction.h"
+#include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
 
 namespace dg::pipeline {
@@ -201,15 +202,7 @@ TEST(Pipeline, SuppliedPosesWithoutPosesIsBadInput) {
 // A short synthetic stereo street at half KITTI resolution (45 frames rendered: the street ends
 // with the path, the last views look into the void).
 void MakeStreet(const std::string& dir) {
-  synth::SynthOptions so;
-  so.scene = synth::SceneKind::kStreet;
-  so.trajectory = "walk";
-  so.frames = 45;
-  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
-  so.format = synth::OutputFormat::kKitti;
-  so.image_noise_sigma = 2.0;
-  so.out_dir = dir;
-  synth::GenerateSequence(so);
+  test::WriteSyntheticStreet(dir, 45, /*write_mesh=*/true);
 }
 
 // Stereo VO + BA + refresh after every usable BA on that street, 30 frames.

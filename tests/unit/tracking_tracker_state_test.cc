@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "io/dataset_reader.h"
 #include "io/synth/generator.h"
+#include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
 #include "tracking/tracker.h"
 
@@ -16,16 +17,7 @@ namespace {
 
 TEST(TrackerState, ALoadedTrackerContinuesBitForBit) {
   test::TempDir dir;
-  synth::SynthOptions so;
-  so.scene = synth::SceneKind::kStreet;
-  so.trajectory = "walk";
-  so.frames = 24;
-  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
-  so.format = synth::OutputFormat::kKitti;
-  so.image_noise_sigma = 2.0;
-  so.write_mesh = false;
-  so.out_dir = dir.path();
-  synth::GenerateSequence(so);
+  test::WriteSyntheticStreet(dir.path(), 24, /*write_mesh=*/false);
   const auto reader = OpenDataset(dir.path());
   const TrackerOptions options;
   Tracker original(options, reader->Info().camera, reader->Info().stereo);

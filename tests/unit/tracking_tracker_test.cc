@@ -12,6 +12,7 @@
 #include "eval/trajectory_eval.h"
 #include "io/dataset_reader.h"
 #include "io/synth/generator.h"
+#include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
 #include "tracking/tracker.h"
 
@@ -48,18 +49,7 @@ RunSummary RunTracker(const DatasetReader& reader, std::size_t frames,
 
 TEST(Tracker, SyntheticStreetHasSmallDrift) {
   test::TempDir dir;
-  synth::SynthOptions so;
-  so.scene = synth::SceneKind::kStreet;
-  so.trajectory = "walk";
-  // Half KITTI resolution keeps the test fast; the street ends with the path, so 15 frames more
-  // are rendered than tracked (the last views look into the void).
-  so.frames = 45;
-  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
-  so.format = synth::OutputFormat::kKitti;
-  so.image_noise_sigma = 2.0;
-  so.write_mesh = false;
-  so.out_dir = dir.path();
-  synth::GenerateSequence(so);
+  test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);  // 30 tracked
   const auto reader = OpenDataset(dir.path());
   ASSERT_TRUE(reader->Info().stereo.has_value());
   const RunSummary s = RunTracker(*reader, 30);
@@ -88,16 +78,7 @@ TEST(Tracker, SyntheticStreetHasSmallDrift) {
 // the ground truth instead of carrying the drift on.
 TEST(Tracker, CorrectedLandmarksMoveTheNextPoses) {
   test::TempDir dir;
-  synth::SynthOptions so;
-  so.scene = synth::SceneKind::kStreet;
-  so.trajectory = "walk";
-  so.frames = 40;
-  so.camera = {359.428, 359.428, 309.5, 93.5, 620, 188};
-  so.format = synth::OutputFormat::kKitti;
-  so.image_noise_sigma = 2.0;
-  so.write_mesh = false;
-  so.out_dir = dir.path();
-  synth::GenerateSequence(so);
+  test::WriteSyntheticStreet(dir.path(), 40, /*write_mesh=*/false);
   const auto reader = OpenDataset(dir.path());
   const Trajectory gt_all = *reader->Poses();
   constexpr std::size_t kFrames = 25, kAt = 12;
