@@ -1168,6 +1168,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       p.ba_running = s.ba_running;
       p.refresh_running = s.refresh_running;
       lock.unlock();
+      if (s.use_store) {
+        const KeyframeStore::Stats store = s.store->stats();
+        p.store_memory_mb = store.memory_mb;
+        p.store_spilled_mb = store.spilled_mb;
+      }
       progress(p);
       lock.lock();
       cv.wait_for(lock, std::chrono::duration<double>(progress_period_s),

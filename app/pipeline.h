@@ -198,6 +198,7 @@ struct PipelineProgress {
   std::size_t frames_read = 0, frames_fused = 0, total = 0, keyframes = 0, voxels = 0;
   std::size_t ba_runs = 0, refreshes = 0, frames_lost = 0;
   bool ba_running = false, refresh_running = false;
+  double store_memory_mb = 0.0, store_spilled_mb = 0.0;  ///< keyframe store images, MB
 };
 
 class Pipeline {

@@ -19,6 +19,7 @@
 #include "app/tracker_config.h"
 #include "core/error.h"
 #include "core/log.h"
+#include "core/timing.h"
 #include "eval/reports.h"
 #include "eval/surface_eval.h"
 #include "eval/trajectory_eval.h"
@@ -245,9 +246,26 @@ int RunRun(const RunArgs& args) {
   const bool tty = ::isatty(STDERR_FILENO) != 0;
   const auto start = std::chrono::steady_clock::now();
   auto last_log = start;
+  // Memory and throughput over the run (report.json "timeline"): one sample per
+  // kTimelinePeriod, the first right away.
+  constexpr auto kTimelinePeriod = std::chrono::seconds(5);
+  nlohmann::json timeline = nlohmann::json::array();
+  auto last_sample = start - kTimelinePeriod;
   auto progress = [&](const pipeline::PipelineProgress& p) {
     const auto now = std::chrono::steady_clock::now();
     const double s = std::chrono::duration<double>(now - start).count();
+    if (now - last_sample >= kTimelinePeriod) {
+      last_sample = now;
+      timeline.push_back({{"t_s", s},
+                          {"frames_read", p.frames_read},
+                          {"frames_fused", p.frames_fused},
+                          {"keyframes", p.keyframes},
+                          {"voxels", p.voxels},
+                          {"rss_mb", CurrentRssMb()},
+                          {"store_memory_mb", p.store_memory_mb},
+                          {"store_spilled_mb", p.store_spilled_mb},
+                          {"refreshes", p.refreshes}});
+    }
     const double fps = p.frames_read / std::max(s, 1e-9);
     const double eta =
         p.total > p.frames_read ? (p.total - p.frames_read) / std::max(fps, 1e-9) : 0.0;
@@ -276,6 +294,16 @@ int RunRun(const RunArgs& args) {
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (tty) std::fprintf(stderr, "\n");
+  timeline.push_back(
+      {{"t_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
+       {"frames_read", result.counters.frames_read},
+       {"frames_fused", result.counters.frames_fused_primary},
+       {"keyframes", result.counters.keyframes},
+       {"voxels", result.grid->ActiveVoxelCount()},
+       {"rss_mb", CurrentRssMb()},
+       {"store_memory_mb", result.keyframe_stats.memory_mb},
+       {"store_spilled_mb", result.keyframe_stats.spilled_mb},
+       {"refreshes", result.counters.refreshes}});
 
   // Outputs, each written atomically (temporary file + rename).
   StageTimes times = result.times;
@@ -348,6 +376,17 @@ int RunRun(const RunArgs& args) {
     timing[stage] = TimingJson(times.Summary(stage));
   }
   report["timing_ms"] = timing;
+  // Per-frame time drift: the mean of each tenth of the run, in frame order.
+  constexpr std::size_t kDriftChunks = 10;
+  nlohmann::json drift;
+  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame"}) {
+    const std::vector<double> means = times.ChunkMeans(stage, kDriftChunks);
+    if (means.empty()) continue;
+    drift[stage] = {{"tenths_mean_ms", means},
+                    {"last_over_first", means.front() > 0 ? means.back() / means.front() : 0.0}};
+  }
+  report["timing_drift"] = drift;
+  report["timeline"] = timeline;
   report["config"] = config.Values();
 
   std::string eval_line;

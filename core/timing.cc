@@ -1,9 +1,11 @@
 #include "core/timing.h"
 
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 
 namespace dg {
 
@@ -24,6 +26,29 @@ TimingSummary StageTimes::Summary(const std::string& stage) const {
   s.p95_ms = rank(95);
   s.p99_ms = rank(99);
   return s;
+}
+
+std::vector<double> StageTimes::ChunkMeans(const std::string& stage, std::size_t chunks) const {
+  const auto it = samples_.find(stage);
+  if (chunks == 0 || it == samples_.end() || it->second.size() < chunks) return {};
+  const std::vector<double>& v = it->second;
+  std::vector<double> means(chunks);
+  for (std::size_t c = 0; c < chunks; ++c) {
+    const std::size_t begin = c * v.size() / chunks, end = (c + 1) * v.size() / chunks;
+    double sum = 0.0;
+    for (std::size_t i = begin; i < end; ++i) sum += v[i];
+    means[c] = sum / static_cast<double>(end - begin);
+  }
+  return means;
+}
+
+double CurrentRssMb() {
+  std::ifstream statm("/proc/self/statm");
+  std::size_t size_pages = 0, resident_pages = 0;
+  if (!(statm >> size_pages >> resident_pages)) return 0.0;
+  // MiB, like PeakRssMb (ru_maxrss is in KiB).
+  return static_cast<double>(resident_pages) * static_cast<double>(sysconf(_SC_PAGESIZE)) /
+         (1024.0 * 1024.0);
 }
 
 double PeakRssMb() {

@@ -25,6 +25,10 @@ class StageTimes {
   /// Summary of one stage (zeros when it has no sample). Percentiles are nearest-rank.
   TimingSummary Summary(const std::string& stage) const;
   const std::map<std::string, std::vector<double>>& samples() const { return samples_; }
+  /// The samples of `stage` in the order they were added, cut into `chunks` consecutive runs of
+  /// (nearly) equal length: the mean of each. How a per-frame time drifts over a long run. Empty
+  /// when the stage has fewer samples than chunks.
+  std::vector<double> ChunkMeans(const std::string& stage, std::size_t chunks) const;
   /// Appends every sample of `other` (per-thread times merged after the threads joined).
   void Merge(const StageTimes& other) {
     for (const auto& [stage, v] : other.samples_) {
@@ -57,5 +61,7 @@ class ScopedTimer {
 
 /// Peak resident set size of this process so far, MB (getrusage).
 double PeakRssMb();
+/// Resident set size of this process now, MB (/proc/self/statm; 0 where it cannot be read).
+double CurrentRssMb();
 
 }  // namespace dg

@@ -76,6 +76,21 @@ TEST_F(RunCli, SyntheticRoomWithSuppliedPosesEndToEnd) {
       EXPECT_TRUE(r["timing_ms"][stage].contains(k)) << stage << "." << k;
     }
   }
+  // Memory and throughput over the run: the last sample is the end of the run; per-frame times
+  // per tenth of the run (20 frames: 2 each).
+  ASSERT_FALSE(r["timeline"].empty());
+  const nlohmann::json& last = r["timeline"].back();
+  EXPECT_EQ(last["frames_read"], 20);
+  EXPECT_EQ(last["frames_fused"], 20);
+  EXPECT_EQ(last["voxels"], r["voxels"]);
+  EXPECT_GT(last["rss_mb"].get<double>(), 10.0);
+  EXPECT_LE(last["rss_mb"].get<double>(), r["peak_rss_mb"].get<double>() + 1.0);
+  ASSERT_EQ(r["timing_drift"]["integrate"]["tenths_mean_ms"].size(), 10u);
+  double tenths_sum_ms = 0.0;
+  for (const auto& m : r["timing_drift"]["integrate"]["tenths_mean_ms"]) {
+    tenths_sum_ms += m.get<double>();
+  }
+  EXPECT_NEAR(tenths_sum_ms / 10.0, r["timing_ms"]["integrate"]["mean"].get<double>(), 1e-6);
   // Clean depth, exact poses, 3 cm voxels: the mesh lies within a few mm of the room.
   ASSERT_TRUE(r["eval"].contains("surface")) << r.dump(1);
   EXPECT_LT(r["eval"]["surface"]["accuracy_mean_m"].get<double>(), 0.006);

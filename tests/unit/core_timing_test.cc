@@ -26,5 +26,34 @@ TEST(StageTimes, ScopedTimerRecordsOneSample) {
   EXPECT_GT(PeakRssMb(), 1.0);
 }
 
+TEST(StageTimes, ChunkMeansFollowTheOrderOfTheSamples) {
+  StageTimes t;
+  for (int i = 1; i <= 10; ++i) t.Add("track", i);  // 1..10 ms, in this order
+  const std::vector<double> halves = t.ChunkMeans("track", 2);
+  ASSERT_EQ(halves.size(), 2u);
+  EXPECT_DOUBLE_EQ(halves[0], 3.0);  // (1+2+3+4+5)/5
+  EXPECT_DOUBLE_EQ(halves[1], 8.0);
+  const std::vector<double> thirds = t.ChunkMeans("track", 3);  // 3, 3 and 4 samples
+  ASSERT_EQ(thirds.size(), 3u);
+  EXPECT_DOUBLE_EQ(thirds[0], 2.0);
+  EXPECT_DOUBLE_EQ(thirds[1], 5.0);
+  EXPECT_DOUBLE_EQ(thirds[2], 8.5);
+  EXPECT_TRUE(t.ChunkMeans("track", 11).empty());
+  EXPECT_TRUE(t.ChunkMeans("missing", 2).empty());
+}
+
+TEST(Rss, CurrentRssSeesMemoryThatIsTouched) {
+  const double before = CurrentRssMb();
+  ASSERT_GT(before, 1.0);
+  std::vector<char> block(256u << 20);  // 256 MiB, every page written
+  for (std::size_t i = 0; i < block.size(); i += 4096) block[i] = static_cast<char>(i);
+  const double during = CurrentRssMb();
+  EXPECT_GT(during - before, 200.0);
+  EXPECT_LT(during - before, 300.0);
+  EXPECT_GE(PeakRssMb() + 1.0, during);
+  volatile char sink = block[4096];
+  (void)sink;
+}
+
 }  // namespace
 }  // namespace dg
