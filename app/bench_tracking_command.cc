@@ -76,13 +76,6 @@ double Median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-std::vector<double> LoadAverage() {
-  std::ifstream in("/proc/loadavg");
-  double a = 0, b = 0, c = 0;
-  in >> a >> b >> c;
-  return {a, b, c};
-}
-
 nlohmann::json OptionalJson(const std::optional<double>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
 }
@@ -211,7 +204,7 @@ int RunBenchTracking(const BenchTrackingArgs& args) {
   const tracking::TrackerOptions options =
       LoadTrackerOptions(args.config, args.sets, &config_values);
   nlohmann::json j;
-  j["load_average_start"] = LoadAverage();
+  j["load_average_start"] = LoadAverages();
   j["threads"] = 1;
   j["target_frames_per_s"] = 30;
   j["config"] = config_values;
@@ -286,14 +279,14 @@ int RunBenchTracking(const BenchTrackingArgs& args) {
   }
   j["sequences"] = sequences;
   j["dense_stereo"] = dense;
-  j["load_average_end"] = LoadAverage();
+  j["load_average_end"] = LoadAverages();
   j["peak_rss_mb"] = PeakRssMb();
   j["notes"] = {
       "median_ms are wall clock per frame of Tracker::Track (reading images excluded); "
       "median_cpu_ms is the thread CPU time of the same call (robust to other processes)",
       "frames_per_s = 1000 / median total; frames_per_s_cpu = 1000 / median CPU",
       "dense stereo: StereoSGBM + left-right check + speckle filter, one thread"};
-  const std::vector<double> load = LoadAverage();
+  const std::vector<double> load = LoadAverages();
   std::printf("bench tracking: load average %.2f at the end (2 cores; > 1 inflates wall times)\n",
               load[0]);
   if (!args.out.empty()) {

@@ -264,7 +264,8 @@ int RunRun(const RunArgs& args) {
                           {"rss_mb", CurrentRssMb()},
                           {"store_memory_mb", p.store_memory_mb},
                           {"store_spilled_mb", p.store_spilled_mb},
-                          {"refreshes", p.refreshes}});
+                          {"refreshes", p.refreshes},
+                          {"load_average_1min", LoadAverages()[0]}});
     }
     const double fps = p.frames_read / std::max(s, 1e-9);
     const double eta =

@@ -51,6 +51,13 @@ double CurrentRssMb() {
          (1024.0 * 1024.0);
 }
 
+std::vector<double> LoadAverages() {
+  std::ifstream in("/proc/loadavg");
+  std::vector<double> load(3, 0.0);
+  in >> load[0] >> load[1] >> load[2];
+  return load;
+}
+
 double PeakRssMb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);

@@ -63,5 +63,8 @@ class ScopedTimer {
 double PeakRssMb();
 /// Resident set size of this process now, MB (/proc/self/statm; 0 where it cannot be read).
 double CurrentRssMb();
+/// The machine's load averages over 1, 5 and 15 minutes (/proc/loadavg; zeros where it cannot be
+/// read): timings taken on a shared machine are read against them.
+std::vector<double> LoadAverages();
 
 }  // namespace dg
