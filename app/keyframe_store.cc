@@ -433,7 +433,7 @@ struct KeyframeStore::State {
       bool written = false;
       if (!error) {
         try {
-          WriteBytesAtomically(SpillPath(job.sequence), *job.record);
+          WriteBytesAtomically(SpillPath(job.sequence), *job.record, Sync::kNone);  // a cache
           written = true;
         } catch (...) {
           error = std::current_exception();

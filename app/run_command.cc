@@ -380,7 +380,8 @@ int RunRun(const RunArgs& args) {
   // Per-frame time drift: the mean of each tenth of the run, in frame order.
   constexpr std::size_t kDriftChunks = 10;
   nlohmann::json drift;
-  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame"}) {
+  for (const char* stage :
+       {"read", "track", "dense_stereo", "filter", "integrate", "store_frame"}) {
     const std::vector<double> means = times.ChunkMeans(stage, kDriftChunks);
     if (means.empty()) continue;
     drift[stage] = {{"tenths_mean_ms", means},

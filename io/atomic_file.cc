@@ -12,11 +12,12 @@
 #include <iterator>
 
 #include "core/error.h"
+#include "core/file_sync.h"
 
 namespace dg {
 
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write,
-                         bool binary) {
+                         bool binary, Sync sync) {
   // Unique per process and per call, so threads writing the same path never share a temporary.
   static std::atomic<unsigned long> counter{0};
   const std::string tmp =
@@ -35,10 +36,18 @@ void WriteFileAtomically(const std::string& path, const std::function<void(std::
       throw;
     }
     out.flush();
+    if (out) out.close();
     if (!out) {
-      out.close();
       std::remove(tmp.c_str());
       throw InputError(path, "write failed (disk full?)");
+    }
+  }
+  if (sync == Sync::kToDisk) {
+    try {
+      SyncFileToDisk(tmp);
+    } catch (const InputError& e) {
+      std::remove(tmp.c_str());
+      throw InputError(path, e.what());
     }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
@@ -46,6 +55,7 @@ void WriteFileAtomically(const std::string& path, const std::function<void(std::
     std::remove(tmp.c_str());
     throw InputError(path, "cannot rename temporary file into place: " + reason);
   }
+  if (sync == Sync::kToDisk) SyncParentFolder(path);
 }
 
 void EnsureDirectory(const std::string& dir) {
@@ -56,13 +66,13 @@ void EnsureDirectory(const std::string& dir) {
   }
 }
 
-void WriteBytesAtomically(const std::string& path, const std::string& bytes) {
+void WriteBytesAtomically(const std::string& path, const std::string& bytes, Sync sync) {
   WriteFileAtomically(
       path,
       [&bytes](std::ostream& out) {
         out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
       },
-      /*binary=*/true);
+      /*binary=*/true, sync);
 }
 
 std::string ReadFileBytes(const std::string& path) {
@@ -103,8 +113,10 @@ std::string CommitCheckpointFolder(const std::string& dir, const std::string& tm
   }
   const std::string name = kCheckpointPrefix + std::to_string(seq);
   const std::string folder = dir + "/" + name;
+  SyncFolder(tmp);  // its entries (hard links to the previous checkpoint's records included)
   fs::rename(tmp, folder, ec);
   if (ec) throw InputError(folder, "cannot rename the checkpoint into place: " + ec.message());
+  SyncParentFolder(folder);  // the rename is on disk before CURRENT names the folder
   WriteFileAtomically(dir + "/" + kCurrentFile,
                       [&name](std::ostream& out) { out << name << "\n"; });
   for (const auto& entry : fs::directory_iterator(dir, ec)) {

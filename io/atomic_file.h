@@ -1,7 +1,7 @@
 #pragma once
-// Atomic output: write to "<path>.tmp.<pid>.<n>" in the same folder, flush, then rename over
-// `path`. A crash or a full disk never leaves a half-written output; the previous file stays
-// intact.
+// Atomic output: write to "<path>.tmp.<pid>.<n>" in the same folder, flush, fsync, then rename
+// over `path` and fsync the folder. A crash, a power loss or a full disk never leaves a
+// half-written output; the previous file stays intact.
 
 #include <functional>
 #include <ostream>
@@ -9,14 +9,20 @@
 
 namespace dg {
 
+/// kToDisk: the temporary is fsynced before the rename and the folder after it
+/// (core/file_sync.h), so a power loss leaves the old or the new file. kNone: for caches whose
+/// loss is harmless (the keyframe store's spill files).
+enum class Sync { kToDisk, kNone };
+
 /// Calls `write(stream)` on a temporary file next to `path`, then renames it to `path`.
-/// Throws InputError(path) when the folder is not writable, the write fails (disk full) or the
-/// rename fails; the temporary is removed in every failure case.
+/// Throws InputError(path) when the folder is not writable, the write fails (disk full), the sync
+/// or the rename fails; the temporary is removed in every failure case.
 void WriteFileAtomically(const std::string& path, const std::function<void(std::ostream&)>& write,
-                         bool binary = false);
+                         bool binary = false, Sync sync = Sync::kToDisk);
 
 /// WriteFileAtomically of a byte string (binary).
-void WriteBytesAtomically(const std::string& path, const std::string& bytes);
+void WriteBytesAtomically(const std::string& path, const std::string& bytes,
+                          Sync sync = Sync::kToDisk);
 
 /// The whole content of a file; throws InputError(path) when it cannot be opened or read.
 std::string ReadFileBytes(const std::string& path);

@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "core/error.h"
+#include "core/file_sync.h"
 #include "mapping/vdb_types.h"
 
 namespace dg::mapping {
@@ -188,6 +189,7 @@ void TsdfGrid::Save(const std::string& path) const {
     if (!out) throw std::runtime_error(std::string("write failed: ") + std::strerror(errno));
     out.close();
     if (!out) throw std::runtime_error(std::string("close failed: ") + std::strerror(errno));
+    SyncFileToDisk(tmp);  // on disk before the rename (core/file_sync.h)
   } catch (const std::exception& e) {
     std::remove(tmp.c_str());
     throw InputError(path, std::string("cannot write the VDB file: ") + e.what());
@@ -196,6 +198,7 @@ void TsdfGrid::Save(const std::string& path) const {
     std::remove(tmp.c_str());
     throw InputError(path, "cannot rename the temporary VDB file into place");
   }
+  SyncParentFolder(path);
 }
 
 TsdfGrid TsdfGrid::Load(const std::string& path) {
