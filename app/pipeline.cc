@@ -955,6 +955,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       ++c.ba_usable;
       s.store->SetPoses(updated);
+      // ba.covariance: the local BA's pose covariances replace the tracker's in the store (what
+      // a pose-aware refresh fuses with, ALGORITHMS.md §13).
+      for (const auto& kc : result.covariances) s.store->SetCovariance(kc.keyframe, kc.covariance);
+      c.ba_covariances += result.covariances.size();
       for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
       if (o.ba.correct_tracker) {
         // The tracker tracks the next frames against the solved landmarks, expressed in its
@@ -1200,6 +1204,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   c.ba_usable = s.ba_counters.ba_usable;
   c.ba_aborted = s.ba_counters.ba_aborted;
   c.ba_implausible = s.ba_counters.ba_implausible;
+  c.ba_covariances = s.ba_counters.ba_covariances;
   c.global_ba_runs = s.ba_counters.global_ba_runs;
   c.loops_accepted = s.ba_counters.loops_accepted;
   c.loops_rejected = s.ba_counters.loops_rejected;

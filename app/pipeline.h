@@ -166,6 +166,7 @@ struct PipelineCounters {
   std::size_t ba_usable = 0;
   std::size_t ba_aborted = 0;
   std::size_t ba_implausible = 0;  ///< usable solves not written back: a keyframe moved too far
+  std::size_t ba_covariances = 0;  ///< keyframe covariances the local BA stored (ba.covariance)
   std::size_t global_ba_runs = 0;
   std::size_t loops_accepted = 0;
   std::size_t loops_rejected = 0;

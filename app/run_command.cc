@@ -74,6 +74,9 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
       {"ba.correct_tracker", T::kBool, "false",
        "the tracker tracks against the landmark positions of each usable BA"},
+      {"ba.covariance", T::kBool, "false",
+       "local BA computes each free keyframe's pose covariance (ceres::Covariance) for the "
+       "store; a pose-aware refresh fuses with it instead of the tracker's"},
       {"ba.abort_keeps_progress", T::kBool, "true",
        "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},
       {"loop.enabled", T::kBool, "true",
@@ -181,6 +184,7 @@ int RunRun(const RunArgs& args) {
   o.ba.global_at_end = config.GetBool("ba.global_at_end");
   o.ba.correct_tracker = config.GetBool("ba.correct_tracker");
   o.ba.local.abort_keeps_progress = config.GetBool("ba.abort_keeps_progress");
+  o.ba.local.compute_covariance = config.GetBool("ba.covariance");
   o.ba.global.local_window_keyframes = 0;
   o.ba.global.max_iterations = config.GetInt("ba.global_max_iterations");
   o.ba.global.huber_delta = config.GetDouble("ba.huber_delta");
@@ -344,6 +348,7 @@ int RunRun(const RunArgs& args) {
   report["ba_usable"] = c.ba_usable;
   report["ba_aborted"] = c.ba_aborted;
   report["ba_implausible"] = c.ba_implausible;
+  report["ba_covariances"] = c.ba_covariances;
   report["global_ba_runs"] = c.global_ba_runs;
   report["loops_accepted"] = c.loops_accepted;
   report["loops_rejected"] = c.loops_rejected;

@@ -235,10 +235,17 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   test::TempDir dir;
   MakeStreet(dir.path());
   const auto reader = OpenDataset(dir.path());
-  const PipelineOptions o = StreetOptions(dir.path());
+  PipelineOptions o = StreetOptions(dir.path());
+  // ba.covariance (without pose_aware_weights it does not change the map): the usable local
+  // BAs' covariances go to the store (how many depends on how many local BAs the BA thread got
+  // to before the final global one, i.e. on the machine's load).
+  o.ba.local.compute_covariance = true;
   Pipeline system(o, *reader);
   const PipelineResult r = system.Run();
   const PipelineCounters& c = r.counters;
+  EXPECT_GT(c.ba_covariances, 0u);
+  EXPECT_LE(c.ba_covariances,
+            c.ba_usable * static_cast<std::size_t>(o.ba.local.local_window_keyframes));
   RecordProperty("keyframes", std::to_string(c.keyframes));
   RecordProperty("ba_runs", std::to_string(c.ba_runs));
   RecordProperty("refreshes", std::to_string(c.refreshes));

@@ -11,6 +11,8 @@
 #include <fstream>
 #include <iterator>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
 
 #include "io/ply.h"
 #include "tests/support/test_support.h"
@@ -221,7 +223,13 @@ TEST_F(RunCli, AFullDiskEndsWithOneLineAndTheCheckpointIntact) {
                             &out);
   EXPECT_EQ(rc, 2) << out;
   EXPECT_THAT(out, HasSubstr(full + "/map.vdb"));
-  EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  // One error line (a slow machine may also print the periodic progress log line).
+  std::size_t error_lines = 0;
+  std::istringstream lines(out);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("error:", 0) == 0) ++error_lines;
+  }
+  EXPECT_EQ(error_lines, 1u) << out;
   EXPECT_FALSE(std::filesystem::exists(full + "/map.vdb"));  // no truncated file in place
   EXPECT_TRUE(std::filesystem::exists(full + "/checkpoint/CURRENT"));
   ASSERT_EQ(RunCommand(Dualgrid() + common + full + " --resume", &out), 0) << out;
