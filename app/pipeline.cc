@@ -66,6 +66,14 @@ void RefreshOptions::Check() const {
   if (!(min_rotation_deg > 0.0)) {
     throw InputError(ErrorContext{"", 0, "refresh.min_rotation_deg"}, "must be > 0");
   }
+  if (!std::isfinite(incremental_min_translation_m) || incremental_min_translation_m < 0.0) {
+    throw InputError(ErrorContext{"", 0, "refresh.incremental_min_translation_m"},
+                     "must be finite and >= 0");
+  }
+  if (!std::isfinite(incremental_min_rotation_deg) || incremental_min_rotation_deg < 0.0) {
+    throw InputError(ErrorContext{"", 0, "refresh.incremental_min_rotation_deg"},
+                     "must be finite and >= 0");
+  }
 }
 
 void CheckpointOptions::Check() const {
@@ -82,6 +90,12 @@ void PipelineOptions::Check() const {
   dense_stereo.Check();
   ba.Check();
   refresh.Check();
+  if (refresh.incremental &&
+      !mapping::MakeIntegrator(integrator, integrator_options)->SupportsDeintegration()) {
+    throw InputError(ErrorContext{"", 0, "refresh.incremental"},
+                     "needs an integrator that can de-integrate a frame (weighted); integrator '" +
+                         integrator + "' cannot (docs/mapping.md \"De-integration\")");
+  }
   if (queue_capacity < 1) throw InputError(ErrorContext{"", 0, "queue_capacity"}, "must be >= 1");
   if (supplied_keyframes.every_frames < 1) {
     throw InputError(ErrorContext{"", 0, "keyframe_every_frames"}, "must be >= 1");
@@ -134,6 +148,17 @@ struct RefreshedGrid {
   std::size_t fused_frames = 0;  ///< store sequences [0, fused_frames) are in it
   std::size_t frames_in_grid = 0, keyframes_in_grid = 0;  ///< those with depth
   std::size_t replayed = 0;  ///< frames added to the store after the build started
+  bool incremental = false;  ///< built from the previous refresh's grid (refresh.incremental)
+  std::size_t reintegrated = 0, kept = 0;  ///< incremental: frames moved / kept
+};
+
+/// How a stored frame went into a refreshed grid (refresh.incremental): what de-integrating it
+/// needs.
+struct FusedAs {
+  Pose T_w_c = Pose::Identity();
+  mapping::PoseUncertainty uncertainty;
+  bool in_grid = false;  ///< it had depth
+  bool is_keyframe = false;
 };
 
 /// The pose uncertainty passed to the integrators with pose_aware_weights (ALGORITHMS.md §13):
@@ -214,10 +239,11 @@ struct Pipeline::State {
   // Written by one thread each, read after the joins.
   PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters;
   StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times;
-  std::vector<FrameRecord> records;            ///< mapping thread
-  std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
-  std::size_t landmarks = 0;                   ///< BA thread
-  bool interrupted = false;                    ///< loader thread
+  std::vector<mapping::GridDifference> incremental_checks;  ///< refresh thread
+  std::vector<FrameRecord> records;                         ///< mapping thread
+  std::shared_ptr<mapping::TsdfGrid> primary;               ///< mapping thread (the only writer)
+  std::size_t landmarks = 0;                                ///< BA thread
+  bool interrupted = false;                                 ///< loader thread
 
   void Fail(std::exception_ptr e) {
     {
@@ -478,6 +504,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       frames_in_grid = refreshed.frames_in_grid;
       keyframes_in_grid = refreshed.keyframes_in_grid;
       c.frames_replayed += refreshed.replayed;
+      c.refreshes_incremental += refreshed.incremental ? 1 : 0;
+      c.refresh_frames_reintegrated += refreshed.reintegrated;
+      c.refresh_frames_kept += refreshed.kept;
       ++c.refreshes;
       ++s.refreshes;
       times.Add("swap_stall", MsSince(t0));
@@ -1018,31 +1047,100 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     const std::unique_ptr<mapping::Integrator> integrator =
         mapping::MakeIntegrator(o.integrator, o.integrator_options);
     std::unordered_map<std::int64_t, Pose> fused_with;  // pose each keyframe was fused with
-    // Fuses stored frames into `grid`, each with its reference keyframe's pose from `poses`.
-    auto fuse = [&](const std::vector<FusedFrameInfo>& frames,
-                    const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
-                    std::unordered_map<std::int64_t, Pose>* used) {
-      // Every frame of a keyframe is fused with the keyframe's pose uncertainty.
+    // refresh.incremental (docs/pipeline.md "Incremental refresh"): a copy of the grid last
+    // swapped in, as offered, and how each stored frame [0, base_frames.size()) went into it.
+    std::unique_ptr<mapping::TsdfGrid> base;
+    std::vector<FusedAs> base_frames;
+    // Every frame of a keyframe is fused with the keyframe's pose uncertainty.
+    auto uncertainty_map = [&] {
       std::unordered_map<std::int64_t, mapping::PoseUncertainty> uncertainty;
       if (o.integrator_options.pose_aware_weights) {
         for (const auto& [id, cov] : s.store->Covariances()) {
           uncertainty[id.value()] = UncertaintyOf(o.integrator_options, cov.first, cov.second);
         }
       }
+      return uncertainty;
+    };
+    // Fuses stored frames into `grid` (and `mirror` when not null), each with its reference
+    // keyframe's pose from `poses`; appends how each went in to `fused_as`.
+    auto fuse = [&](const std::vector<FusedFrameInfo>& frames,
+                    const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
+                    std::unordered_map<std::int64_t, Pose>* used, std::vector<FusedAs>* fused_as,
+                    mapping::TsdfGrid* mirror = nullptr) {
+      const auto uncertainty = uncertainty_map();
       for (const FusedFrameInfo& f : frames) {
         if (s.failed) return;
         const Pose& T_w_k = poses.at(f.reference.value());
         (*used)[f.reference.value()] = T_w_k;
         ++out->fused_frames;
-        const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
-        if (images->depth.empty()) continue;
+        FusedAs as;
+        as.T_w_c = T_w_k * f.T_ref_c;
+        as.is_keyframe = f.is_keyframe;
         const auto u = uncertainty.find(f.reference.value());
-        integrator->Integrate(images->depth, s.camera, T_w_k * f.T_ref_c, out->grid.get(),
-                              images->color,
-                              u != uncertainty.end() ? u->second : mapping::PoseUncertainty{});
+        if (u != uncertainty.end()) as.uncertainty = u->second;
+        const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
+        as.in_grid = !images->depth.empty();
+        fused_as->push_back(as);
+        if (!as.in_grid) continue;
+        integrator->Integrate(images->depth, s.camera, as.T_w_c, out->grid.get(), images->color,
+                              as.uncertainty);
+        if (mirror) {
+          integrator->Integrate(images->depth, s.camera, as.T_w_c, mirror, images->color,
+                                as.uncertainty);
+        }
         ++out->frames_in_grid;
         if (f.is_keyframe) ++out->keyframes_in_grid;
       }
+    };
+    // The incremental step on the base (moved into out->grid): every frame of the base whose
+    // pose moved more than epsilon (or whose pose uncertainty changed, with pose_aware_weights)
+    // is de-integrated with the pose it was fused with and integrated with its new one. False
+    // (out untouched, base kept) when the base does not fit the store.
+    auto update_base = [&](const std::vector<FusedFrameInfo>& frames,
+                           const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
+                           std::unordered_map<std::int64_t, Pose>* used,
+                           std::vector<FusedAs>* fused_as) {
+      if (!base || base_frames.size() > frames.size()) return false;
+      for (std::size_t i = 0; i < base_frames.size(); ++i) {
+        if (frames[i].sequence != i) return false;
+      }
+      const auto uncertainty = uncertainty_map();
+      out->grid = std::move(base);
+      *fused_as = std::move(base_frames);
+      out->incremental = true;
+      for (std::size_t i = 0; i < fused_as->size() && !s.failed; ++i) {
+        const FusedFrameInfo& f = frames[i];
+        FusedAs& as = (*fused_as)[i];
+        ++out->fused_frames;
+        if (as.in_grid) {
+          ++out->frames_in_grid;
+          if (f.is_keyframe) ++out->keyframes_in_grid;
+        }
+        const Pose T_w_c = poses.at(f.reference.value()) * f.T_ref_c;
+        const auto u = uncertainty.find(f.reference.value());
+        const mapping::PoseUncertainty pu =
+            u != uncertainty.end() ? u->second : mapping::PoseUncertainty{};
+        const bool moved = (T_w_c.translation() - as.T_w_c.translation()).norm() >
+                               o.refresh.incremental_min_translation_m ||
+                           MovedDeg(as.T_w_c, T_w_c) > o.refresh.incremental_min_rotation_deg ||
+                           pu.translation_sigma_m != as.uncertainty.translation_sigma_m ||
+                           pu.rotation_sigma_rad != as.uncertainty.rotation_sigma_rad;
+        if (!moved || !as.in_grid) {
+          ++out->kept;
+          continue;
+        }
+        // The stored (quantised) depth is what the base was fused from: the inverse is exact
+        // up to float rounding and the W_max clamp (docs/mapping.md "De-integration").
+        const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
+        integrator->Deintegrate(images->depth, s.camera, as.T_w_c, out->grid.get(), images->color,
+                                as.uncertainty);
+        integrator->Integrate(images->depth, s.camera, T_w_c, out->grid.get(), images->color, pu);
+        as.T_w_c = T_w_c;
+        as.uncertainty = pu;
+        (*used)[f.reference.value()] = poses.at(f.reference.value());
+        ++out->reintegrated;
+      }
+      return true;
     };
     auto pose_map = [&] {
       std::unordered_map<std::int64_t, Pose> poses;
@@ -1075,10 +1173,43 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.refresh_running = true;
       const auto t0 = Clock::now();
       RefreshedGrid refreshed;
-      refreshed.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
+      std::vector<FusedAs> fused_as;  // by store sequence, as fused into refreshed.grid
       std::unordered_map<std::int64_t, Pose> used;
-      fuse(frames, snapshot, &refreshed, &used);
+      if (o.refresh.incremental && update_base(frames, snapshot, &refreshed, &used, &fused_as)) {
+        s.refresh_times.Add("refresh_incremental", MsSince(t0));
+        // Frames stored after the base was offered: fused as in a full rebuild.
+        const std::vector<FusedFrameInfo> rest(frames.begin() + fused_as.size(), frames.end());
+        fuse(rest, snapshot, &refreshed, &used, &fused_as);
+      } else {
+        base.reset();
+        base_frames.clear();
+        refreshed.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
+        fuse(frames, snapshot, &refreshed, &used, &fused_as);
+      }
       s.refresh_times.Add("refresh", MsSince(t0));
+      if (refreshed.incremental && o.refresh.incremental_verify && !s.failed) {
+        RefreshedGrid full;
+        full.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
+        std::unordered_map<std::int64_t, Pose> full_used;
+        std::vector<FusedAs> full_as;
+        fuse(frames, snapshot, &full, &full_used, &full_as);
+        s.incremental_checks.push_back(mapping::CompareGrids(*refreshed.grid, *full.grid));
+        const mapping::GridDifference& d = s.incremental_checks.back();
+        Log().debug(
+            "run: incremental refresh vs full rebuild: {} voxels ({} / {} only in one), max |dD| "
+            "{:.3g}, mean |dD| {:.3g}, max |dW|/W {:.3g}",
+            d.common_voxels, d.only_in_a, d.only_in_b, d.max_abs_tsdf, d.mean_abs_tsdf,
+            d.max_rel_weight);
+      }
+      // refresh.incremental: the next base, a copy of the grid as it will be offered, made here
+      // (once the offer is swapped in the mapping thread writes to it, and it never copies for
+      // a swap); the catch-up below fuses into both.
+      std::unique_ptr<mapping::TsdfGrid> next_base;
+      if (o.refresh.incremental && !s.failed) {
+        const auto t2 = Clock::now();
+        next_base = std::make_unique<mapping::TsdfGrid>(refreshed.grid->Clone());
+        s.refresh_times.Add("refresh_copy", MsSince(t2));
+      }
       // Catch up with the frames stored since the snapshot (their keyframes' current poses),
       // offer the grid when it holds every stored frame, and take the offer back when the
       // mapping thread stored another frame before it could swap.
@@ -1088,7 +1219,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         if (!newer.empty()) {
           const auto t1 = Clock::now();
           const std::size_t before = refreshed.fused_frames;
-          fuse(newer, pose_map(), &refreshed, &used);
+          fuse(newer, pose_map(), &refreshed, &used, &fused_as, next_base.get());
           refreshed.replayed += refreshed.fused_frames - before;
           s.refresh_times.Add("replay", MsSince(t1));
           continue;
@@ -1113,6 +1244,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.refresh_running = false;
       if (!swapped) break;
       for (const auto& [id, pose] : used) fused_with[id] = pose;
+      if (o.refresh.incremental) {
+        base = std::move(next_base);
+        base_frames = std::move(fused_as);
+      }
       std::shared_ptr<mapping::TsdfGrid> retired;
       {
         std::lock_guard<std::mutex> lock(s.slot_mutex);
@@ -1208,6 +1343,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   r.times.Merge(s.mapping_times);
   r.times.Merge(s.ba_times);
   r.times.Merge(s.refresh_times);
+  r.incremental_checks = std::move(s.incremental_checks);
   for (const FrameRecord& f : s.records) {
     Pose T_w_c = f.T_o_c;
     if (f.reference.valid() && s.use_store) T_w_c = s.store->T_w_c(f.reference) * f.T_ref_c;

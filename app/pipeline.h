@@ -106,6 +106,18 @@ struct RefreshOptions {
   double min_rotation_deg = 0.5;
   /// Refresh once more after the final BA so the map carries the final poses.
   bool at_end = true;
+  /// Incremental refresh (docs/pipeline.md "Incremental refresh"): keep a copy of the grid last
+  /// swapped in (the base) and, on the next refresh, de-integrate from it only the frames whose
+  /// pose moved more than incremental_min_translation_m / incremental_min_rotation_deg since they
+  /// were fused into it and re-integrate them with the new pose; the first refresh is a full
+  /// rebuild. Needs an integrator with de-integration ("weighted"); costs one more grid of
+  /// memory (the base) and a copy of the grid per refresh (on the refresh thread).
+  bool incremental = false;
+  double incremental_min_translation_m = 0.01;  ///< epsilon, metres (>= 0; 0 = any motion)
+  double incremental_min_rotation_deg = 0.1;    ///< epsilon, degrees (>= 0; 0 = any motion)
+  /// Diagnostics: after each incremental build, also build the full rebuild from the same
+  /// poses and compare the two (PipelineResult::incremental_checks). Doubles the refresh cost.
+  bool incremental_verify = false;
   void Check() const;
 };
 
@@ -171,7 +183,13 @@ struct PipelineCounters {
   std::size_t loops_rejected = 0;
   std::size_t refreshes = 0;
   std::size_t refreshes_discarded = 0;  ///< built but superseded before the swap
-  std::size_t checkpoints = 0;          ///< checkpoints written (this process)
+  /// Of the refreshes swapped in, those built incrementally from the previous one's grid ...
+  std::size_t refreshes_incremental = 0;
+  /// ... the frames they de-integrated and re-integrated with a moved pose, and the frames they
+  /// kept as fused before (moved less than the epsilon).
+  std::size_t refresh_frames_reintegrated = 0;
+  std::size_t refresh_frames_kept = 0;
+  std::size_t checkpoints = 0;  ///< checkpoints written (this process)
 };
 
 struct PipelineResult {
@@ -181,8 +199,9 @@ struct PipelineResult {
   std::vector<FrameId> trajectory_frames;
   PipelineCounters counters;
   /// Stage times, ms: read, track, dense_stereo, filter, integrate, store_frame, ba, ba_global,
-  /// refresh (building a secondary), replay (its catch-up), swap_stall (the swap on the mapping
-  /// thread).
+  /// refresh (building a secondary; with refresh.incremental also refresh_incremental, the
+  /// de-/re-integration of the moved frames, and refresh_copy, the copy kept as the next base),
+  /// replay (its catch-up), swap_stall (the swap on the mapping thread).
   StageTimes times;
   KeyframeStore::Stats keyframe_stats{};
   std::size_t landmarks = 0;
@@ -191,6 +210,9 @@ struct PipelineResult {
   /// them, stage times do not.
   std::size_t resumed_at_frame = 0;
   double wall_s = 0.0;
+  /// refresh.incremental_verify: each incremental build (before its catch-up) against the full
+  /// rebuild from the same store snapshot and poses, in the order they were built.
+  std::vector<mapping::GridDifference> incremental_checks;
 };
 
 /// A snapshot of the progress for the terminal, taken from atomics (any thread).

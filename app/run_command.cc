@@ -5,6 +5,7 @@
 #include <tbb/global_control.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
@@ -95,6 +96,14 @@ std::vector<ConfigKey> RunConfigSchema() {
        "refresh when a keyframe moved more than this since it was fused, metres"},
       {"refresh.min_rotation_deg", T::kDouble, "0.5", "... or turned more than this, degrees"},
       {"refresh.at_end", T::kBool, "true", "a refresh after the final BA"},
+      {"refresh.incremental", T::kBool, "false",
+       "re-integrate only the frames that moved (weighted integrator; docs/pipeline.md)"},
+      {"refresh.incremental_min_translation_m", T::kDouble, "0.01",
+       "incremental: a frame moved more than this since it was fused is re-integrated, metres"},
+      {"refresh.incremental_min_rotation_deg", T::kDouble, "0.1",
+       "incremental: ... or turned more than this, degrees"},
+      {"refresh.incremental_verify", T::kBool, "false",
+       "incremental: also build the full rebuild and compare (diagnostics, doubles the cost)"},
       {"keyframes.memory_budget_mb", T::kDouble, "1024",
        "compressed keyframe images kept in memory, MB; beyond, spilled to OUT/keyframe_spill"},
       {"keyframes.depth_quantum_m", T::kDouble, "0.001", "stored keyframe depth resolution, m"},
@@ -197,6 +206,11 @@ int RunRun(const RunArgs& args) {
   o.refresh.min_translation_m = config.GetDouble("refresh.min_translation_m");
   o.refresh.min_rotation_deg = config.GetDouble("refresh.min_rotation_deg");
   o.refresh.at_end = config.GetBool("refresh.at_end");
+  o.refresh.incremental = config.GetBool("refresh.incremental");
+  o.refresh.incremental_min_translation_m =
+      config.GetDouble("refresh.incremental_min_translation_m");
+  o.refresh.incremental_min_rotation_deg = config.GetDouble("refresh.incremental_min_rotation_deg");
+  o.refresh.incremental_verify = config.GetBool("refresh.incremental_verify");
   o.keyframes.memory_budget_mb = config.GetDouble("keyframes.memory_budget_mb");
   o.keyframes.depth_quantum_m = config.GetDouble("keyframes.depth_quantum_m");
   o.keyframes.spill_dir = args.out + "/keyframe_spill";
@@ -348,6 +362,24 @@ int RunRun(const RunArgs& args) {
   report["loops_accepted"] = c.loops_accepted;
   report["loops_rejected"] = c.loops_rejected;
   report["refreshes"] = c.refreshes;
+  report["refreshes_incremental"] = c.refreshes_incremental;
+  report["refresh_frames_reintegrated"] = c.refresh_frames_reintegrated;
+  report["refresh_frames_kept"] = c.refresh_frames_kept;
+  if (!result.incremental_checks.empty()) {
+    // refresh.incremental_verify: the last incremental build and the worst over all of them.
+    const mapping::GridDifference& last = result.incremental_checks.back();
+    double worst_max = 0.0, worst_mean = 0.0;
+    for (const mapping::GridDifference& d : result.incremental_checks) {
+      worst_max = std::max(worst_max, d.max_abs_tsdf);
+      worst_mean = std::max(worst_mean, d.mean_abs_tsdf);
+    }
+    report["refresh_incremental_check"] = {
+        {"checks", result.incremental_checks.size()}, {"last_common_voxels", last.common_voxels},
+        {"last_only_incremental", last.only_in_a},    {"last_only_full", last.only_in_b},
+        {"last_max_abs_tsdf", last.max_abs_tsdf},     {"last_mean_abs_tsdf", last.mean_abs_tsdf},
+        {"last_max_rel_weight", last.max_rel_weight}, {"worst_max_abs_tsdf", worst_max},
+        {"worst_mean_abs_tsdf", worst_mean}};
+  }
   report["landmarks"] = result.landmarks;
   report["interrupted"] = result.interrupted;
   report["resumed_at_frame"] = result.resumed_at_frame;
@@ -371,9 +403,9 @@ int RunRun(const RunArgs& args) {
   report["wall_s"] = result.wall_s;
   report["frames_per_s"] = result.wall_s > 0 ? c.frames_read / result.wall_s : 0.0;
   nlohmann::json timing;
-  for (const char* stage :
-       {"read", "track", "dense_stereo", "filter", "integrate", "store_frame", "ba", "ba_global",
-        "refresh", "replay", "swap_stall", "checkpoint", "mesh"}) {
+  for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame",
+                            "ba", "ba_global", "refresh", "refresh_incremental", "refresh_copy",
+                            "replay", "swap_stall", "checkpoint", "mesh"}) {
     timing[stage] = TimingJson(times.Summary(stage));
   }
   report["timing_ms"] = timing;

@@ -218,6 +218,16 @@ double MeasurementWeight(const IntegratorOptions& options, double z_m, double fx
 
 Integrator::Integrator(const IntegratorOptions& options) : options_(options) { options_.Check(); }
 
+DeintegrationStats Integrator::Deintegrate(const cv::Mat& /*depth_m*/, const Camera& /*camera*/,
+                                           const Pose& /*T_w_c*/, TsdfGrid* /*grid*/,
+                                           const cv::Mat& /*color*/,
+                                           const PoseUncertainty& /*pose_uncertainty*/) {
+  throw InputError(ErrorContext{"", 0, "integrator"},
+                   "de-integration is not supported for integrator '" + Name() +
+                       "' (only 'weighted' has an exact inverse; docs/mapping.md "
+                       "\"De-integration\")");
+}
+
 std::unique_ptr<Integrator> MakeIntegrator(const std::string& name,
                                            const IntegratorOptions& options) {
   if (name == "weighted") return std::make_unique<WeightedIntegrator>(options);

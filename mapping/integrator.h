@@ -9,6 +9,7 @@
 // different grids.
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <memory>
 #include <opencv2/core/mat.hpp>
 #include <string>
@@ -143,6 +144,16 @@ double DepthSigma(const IntegratorOptions& options, double z_m, double fx_px);
 double MeasurementWeight(const IntegratorOptions& options, double z_m, double fx_px,
                          double cos_theta = 1.0, const PoseUncertainty& pose = {});
 
+/// What one Integrator::Deintegrate call did (docs/mapping.md "De-integration").
+struct DeintegrationStats {
+  std::size_t voxels_updated = 0;  ///< voxels the frame's data was removed from
+  std::size_t voxels_removed = 0;  ///< of those, W back to ~0: deactivated (no longer observed)
+  /// Of the updated voxels, those whose W was at max_weight: the weight the frame added was
+  /// (partly) clamped away, so the removal is not the exact inverse there.
+  std::size_t voxels_saturated = 0;
+  std::size_t blocks_removed = 0;  ///< blocks left without an observed voxel, freed
+};
+
 class Integrator {
  public:
   explicit Integrator(const IntegratorOptions& options);
@@ -166,6 +177,20 @@ class Integrator {
   virtual void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
                          TsdfGrid* grid, const cv::Mat& color = {},
                          const PoseUncertainty& pose_uncertainty = {}) = 0;
+
+  /// True when Deintegrate is implemented (only "weighted").
+  virtual bool SupportsDeintegration() const { return false; }
+  /// Removes a frame that Integrate fused into `grid` with the same arguments (depth, colour,
+  /// camera, T_w_c, pose_uncertainty): the inverse of the fusion rule on every voxel the frame
+  /// observed (docs/mapping.md "De-integration"); voxels whose weight returns to ~0 are
+  /// deactivated and blocks left without an observed voxel are freed. Exact up to float rounding
+  /// when no voxel reached max_weight and the depth is bit-identical to the integrated one.
+  /// Throws InputError (key "integrator") for an integrator without an inverse (the default),
+  /// and like Integrate for malformed input.
+  virtual DeintegrationStats Deintegrate(const cv::Mat& depth_m, const Camera& camera,
+                                         const Pose& T_w_c, TsdfGrid* grid,
+                                         const cv::Mat& color = {},
+                                         const PoseUncertainty& pose_uncertainty = {});
 
  protected:
   IntegratorOptions options_;

@@ -236,8 +236,10 @@ PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& dept
   return f;
 }
 
-std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
-  assert(grid != nullptr);
+namespace {
+
+// The sorted, unique keys of every block crossed by the truncation band of a valid ray.
+std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
   const double inv_block = 1.0 / (f.voxel_size_m * kBlockDim);
   // World point in block units: s = (R_w_c p_c + t_w_c) / (8 tau); voxel i spans [i, i+1) tau.
   const Eigen::Matrix3d A = f.T_w_c.linear() * inv_block;
@@ -266,7 +268,14 @@ std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
   for (const KeyCollector& c : collectors) keys.insert(keys.end(), c.keys.begin(), c.keys.end());
   std::sort(keys.begin(), keys.end());
   keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  return keys;
+}
 
+}  // namespace
+
+std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
+  assert(grid != nullptr);
+  const std::vector<std::uint64_t> keys = BandBlockKeys(f);
   // Existing blocks are looked up serially; new leaves are built in parallel (their first touch
   // of fresh memory dominates) and inserted serially: OpenVDB trees are not safe for concurrent
   // topology changes.
@@ -303,6 +312,28 @@ std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
     tsdf_acc.addLeaf(blocks[i].tsdf);
     weight_acc.addLeaf(blocks[i].weight);
     if (color_acc) color_acc->addLeaf(blocks[i].color);
+  }
+  return blocks;
+}
+
+std::vector<BlockRefs> FindBlocks(const PreparedFrame& f, TsdfGrid* grid) {
+  assert(grid != nullptr);
+  TsdfGrid::Impl& g = grid->impl();
+  openvdb::tree::ValueAccessor<TsdfTree> tsdf_acc(g.tsdf->tree());
+  openvdb::tree::ValueAccessor<WeightTree> weight_acc(g.weight->tree());
+  std::unique_ptr<openvdb::tree::ValueAccessor<ColorTree>> color_acc;
+  if (g.color)
+    color_acc = std::make_unique<openvdb::tree::ValueAccessor<ColorTree>>(g.color->tree());
+  std::vector<BlockRefs> blocks;
+  for (const std::uint64_t key : BandBlockKeys(f)) {
+    const openvdb::Coord origin = KeyToOrigin(key);
+    BlockRefs b;
+    b.tsdf = tsdf_acc.probeLeaf(origin);
+    if (b.tsdf == nullptr) continue;
+    b.weight = weight_acc.probeLeaf(origin);
+    if (color_acc) b.color = color_acc->probeLeaf(origin);
+    assert(b.weight && (!color_acc || b.color));
+    blocks.push_back(b);
   }
   return blocks;
 }

@@ -59,6 +59,10 @@ struct BlockRefs {
 /// frame's blocks, sorted by origin, without duplicates.
 std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& frame, TsdfGrid* grid);
 
+/// The frame's band blocks that exist in `grid` already (no allocation), sorted by origin: the
+/// blocks a de-integration of the frame touches (a frame that was integrated allocated them all).
+std::vector<BlockRefs> FindBlocks(const PreparedFrame& frame, TsdfGrid* grid);
+
 /// Sets the grid metadata "integrator" and "integrator_parameters".
 void StampMetadata(const std::string& name, const IntegratorOptions& options, TsdfGrid* grid);
 

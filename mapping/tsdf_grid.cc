@@ -3,6 +3,7 @@
 #include <openvdb/io/Stream.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cmath>
@@ -272,6 +273,46 @@ TsdfGrid TsdfGrid::Load(const std::string& path) {
     throw InputError(path, "grids 'tsdf', 'weight' and 'color' must share one topology");
   }
   return TsdfGrid(std::move(impl));
+}
+
+GridDifference CompareGrids(const TsdfGrid& a, const TsdfGrid& b) {
+  GridDifference d;
+  const TsdfGrid::Impl& ia = a.impl();
+  const TsdfGrid::Impl& ib = b.impl();
+  openvdb::tree::ValueAccessor<const TsdfTree> b_tsdf(ib.tsdf->tree());
+  openvdb::tree::ValueAccessor<const WeightTree> b_weight(ib.weight->tree());
+  const bool color = ia.color && ib.color;
+  double sum_abs_tsdf = 0.0;
+  for (auto leaf = ia.tsdf->tree().cbeginLeaf(); leaf; ++leaf) {
+    const WeightLeaf* wa = ia.weight->tree().probeConstLeaf(leaf->origin());
+    const TsdfLeaf* tb = b_tsdf.probeConstLeaf(leaf->origin());
+    const WeightLeaf* wb = b_weight.probeConstLeaf(leaf->origin());
+    const ColorLeaf* ca = color ? ia.color->tree().probeConstLeaf(leaf->origin()) : nullptr;
+    const ColorLeaf* cb = color ? ib.color->tree().probeConstLeaf(leaf->origin()) : nullptr;
+    for (auto it = leaf->cbeginValueOn(); it; ++it) {
+      const openvdb::Index n = it.pos();
+      if (tb == nullptr || !tb->isValueOn(n)) {
+        ++d.only_in_a;
+        continue;
+      }
+      ++d.common_voxels;
+      const double dd = std::abs(static_cast<double>(*it) - tb->getValue(n));
+      sum_abs_tsdf += dd;
+      d.max_abs_tsdf = std::max(d.max_abs_tsdf, dd);
+      const double w_a = wa ? wa->getValue(n) : 0.0, w_b = wb ? wb->getValue(n) : 0.0;
+      if (w_b > 0.0) d.max_rel_weight = std::max(d.max_rel_weight, std::abs(w_a - w_b) / w_b);
+      if (ca && cb) {
+        const Color8 x = UnpackColor(ca->getValue(n)), y = UnpackColor(cb->getValue(n));
+        for (int k = 0; k < 3; ++k) {
+          d.max_abs_color =
+              std::max(d.max_abs_color, std::abs(static_cast<int>(x[k]) - static_cast<int>(y[k])));
+        }
+      }
+    }
+  }
+  d.only_in_b = b.ActiveVoxelCount() - d.common_voxels;
+  if (d.common_voxels > 0) d.mean_abs_tsdf = sum_abs_tsdf / static_cast<double>(d.common_voxels);
+  return d;
 }
 
 }  // namespace dg::mapping

@@ -114,4 +114,19 @@ class TsdfGrid {
   std::unique_ptr<Impl> impl_;
 };
 
+/// How two grids differ voxel by voxel (CompareGrids).
+struct GridDifference {
+  std::size_t common_voxels = 0;  ///< observed in both
+  std::size_t only_in_a = 0, only_in_b = 0;
+  double max_abs_tsdf = 0.0;    ///< max |D_a - D_b| over the common voxels
+  double mean_abs_tsdf = 0.0;   ///< mean |D_a - D_b| over the common voxels
+  double max_rel_weight = 0.0;  ///< max |W_a - W_b| / W_b over the common voxels
+  int max_abs_color = 0;        ///< max per-channel |c_a - c_b|, levels (0 without colour)
+};
+
+/// Compares the observed voxels of two grids of the same voxel size (an incremental refresh
+/// against a full rebuild, a de-integrated grid against one that never saw the frame). Serial,
+/// O(observed voxels).
+GridDifference CompareGrids(const TsdfGrid& a, const TsdfGrid& b);
+
 }  // namespace dg::mapping

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cstdint>
+#include <vector>
 
 #include "mapping/projective_integration.h"
 
@@ -26,6 +28,93 @@ void WeightedIntegrator::Integrate(const cv::Mat& depth_m, const Camera& camera,
     return w * inv_sum;  // the gain w / (W + w), for colour
   });
   internal::StampMetadata(Name(), options_, grid);
+}
+
+namespace {
+
+// Per-block counts of one de-integration (each block is updated by one thread).
+struct BlockCounts {
+  std::size_t updated = 0, saturated = 0;
+};
+
+// The inverse of §3 on one voxel, with per-block counts (UpdateBlocksIndexed rule).
+struct InverseUpdate {
+  float max_weight;
+  BlockCounts* counts;  // one per block
+  void BeginBlock(std::size_t /*b*/) const {}
+  float operator()(std::size_t b, int /*n*/, float y, float w, float* D, float* W) const {
+    const float W_before = *W;
+    if (!(W_before > 0.0f)) return 0.0f;  // not observed: nothing to remove (cleaned below)
+    ++counts[b].updated;
+    if (W_before >= max_weight) ++counts[b].saturated;  // the clamp lost part of w
+    const float remaining = W_before - w;
+    // Float rounding of the sums leaves a residue of order n eps W after n frames, never 1e-4 W.
+    if (!(remaining > 1e-4f * W_before)) {
+      *W = 0.0f;  // deactivated by the clean-up pass
+      return 0.0f;
+    }
+    *D = (W_before * *D - w * y) / remaining;
+    *W = remaining;
+    // Colour: c_old = (W c - w c_f) / (W - w) = c + K (c_f - c) with the gain K = -w / (W - w).
+    return -w / remaining;
+  }
+};
+
+}  // namespace
+
+DeintegrationStats WeightedIntegrator::Deintegrate(const cv::Mat& depth_m, const Camera& camera,
+                                                   const Pose& T_w_c, TsdfGrid* grid,
+                                                   const cv::Mat& color,
+                                                   const PoseUncertainty& pose_uncertainty) {
+  assert(grid != nullptr);
+  const internal::PreparedFrame frame =
+      internal::PrepareFrame(options_, depth_m, camera, T_w_c, color, *grid, pose_uncertainty);
+  // The blocks the frame allocated when it was integrated; none is allocated here.
+  const std::vector<internal::BlockRefs> blocks = internal::FindBlocks(frame, grid);
+  std::vector<BlockCounts> counts(blocks.size());
+  // docs/mapping.md "De-integration": D <- (W D - w D^) / (W - w), W <- W - w.
+  internal::UpdateBlocksIndexed(
+      frame, blocks, InverseUpdate{static_cast<float>(options_.max_weight), counts.data()});
+
+  // Clean-up: voxels with W = 0 (removed, or never observed but marked by the loop) become
+  // unobserved with background values; blocks left without an observed voxel are freed.
+  std::vector<std::size_t> removed(blocks.size(), 0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks.size(), 16), [&](const auto& r) {
+    for (std::size_t b = r.begin(); b != r.end(); ++b) {
+      const internal::BlockRefs& block = blocks[b];
+      float* const D = block.tsdf->buffer().data();
+      float* const W = block.weight->buffer().data();
+      std::int32_t* const C = block.color ? block.color->buffer().data() : nullptr;
+      for (openvdb::Index n = 0; n < TsdfLeaf::SIZE; ++n) {
+        if (!block.tsdf->isValueOn(n) || W[n] > 0.0f) continue;
+        D[n] = kTsdfBackground;
+        W[n] = kWeightBackground;
+        block.tsdf->setValueOff(n);
+        block.weight->setValueOff(n);
+        if (C) {
+          C[n] = kColorBackground;
+          block.color->setValueOff(n);
+        }
+        ++removed[b];
+      }
+    }
+  });
+  DeintegrationStats stats;
+  TsdfGrid::Impl& g = grid->impl();
+  for (std::size_t b = 0; b < blocks.size(); ++b) {
+    stats.voxels_updated += counts[b].updated;
+    stats.voxels_saturated += counts[b].saturated;
+    stats.voxels_removed += removed[b];
+    if (!blocks[b].tsdf->isEmpty()) continue;
+    // No observed voxel left: free the block in all three trees (an inactive background tile).
+    const openvdb::Coord origin = blocks[b].tsdf->origin();
+    delete g.tsdf->tree().stealNode<TsdfLeaf>(origin, kTsdfBackground, false);
+    delete g.weight->tree().stealNode<WeightLeaf>(origin, kWeightBackground, false);
+    if (g.color) delete g.color->tree().stealNode<ColorLeaf>(origin, kColorBackground, false);
+    ++stats.blocks_removed;
+  }
+  internal::StampMetadata(Name(), options_, grid);
+  return stats;
 }
 
 }  // namespace dg::mapping
