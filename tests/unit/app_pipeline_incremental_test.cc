@@ -32,7 +32,6 @@ PipelineOptions StreetOptions(const std::string& dir) {
   o.refresh.min_translation_m = 1e-4;
   o.refresh.min_rotation_deg = 1e-3;
   o.refresh.incremental = true;
-  o.refresh.incremental_verify = true;
   o.keyframes.spill_dir = dir + "/spill";
   return o;
 }
@@ -42,11 +41,13 @@ struct IncrementalRun {
   std::vector<mapping::GridDifference> checks;
 };
 
-IncrementalRun RunStreet(const std::string& dir, double epsilon_m, double epsilon_deg) {
+IncrementalRun RunStreet(const std::string& dir, double epsilon_m, double epsilon_deg,
+                         bool verify) {
   const auto reader = OpenDataset(dir);
   PipelineOptions o = StreetOptions(dir);
   o.refresh.incremental_min_translation_m = epsilon_m;
   o.refresh.incremental_min_rotation_deg = epsilon_deg;
+  o.refresh.incremental_verify = verify;
   Pipeline system(o, *reader);
   const PipelineResult r = system.Run();
   // The guarantees of every refresh hold: no frame is lost through base, catch-up and swap.
@@ -65,7 +66,7 @@ TEST(PipelineIncrementalRefresh, EpsilonZeroEqualsTheFullRebuildAndLargerEpsilon
   test::TempDir dir;
   test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
 
-  const IncrementalRun exact = RunStreet(dir.path(), 0.0, 0.0);
+  const IncrementalRun exact = RunStreet(dir.path(), 0.0, 0.0, /*verify=*/true);
   const PipelineCounters& c = exact.counters;
   std::printf(
       "[ eps 0 ] %zu refreshes, %zu incremental, %zu frames re-integrated, %zu kept, "
@@ -89,16 +90,15 @@ TEST(PipelineIncrementalRefresh, EpsilonZeroEqualsTheFullRebuildAndLargerEpsilon
     EXPECT_EQ(d.max_rel_weight, 0.0);
   }
 
-  // epsilon 5 cm / 0.5 deg (a quarter voxel): the frames that BA moved less are kept.
-  const IncrementalRun coarse = RunStreet(dir.path(), 0.05, 0.5);
+  // epsilon 5 cm / 0.5 deg (a quarter voxel): the frames that BA moved less are kept (measured
+  // 1 of 229 re-integrated, against 170 of 182 with epsilon 0). Not verified, to keep the test
+  // short (with verification the last build differed from the full rebuild by mean |dD| 0.013).
+  const IncrementalRun coarse = RunStreet(dir.path(), 0.05, 0.5, /*verify=*/false);
   const PipelineCounters& k = coarse.counters;
   std::printf("[ eps 5 cm ] %zu refreshes, %zu incremental, %zu frames re-integrated, %zu kept\n",
               k.refreshes, k.refreshes_incremental, k.refresh_frames_reintegrated,
               k.refresh_frames_kept);
-  for (const mapping::GridDifference& d : coarse.checks) {
-    std::printf("  check: %zu voxels, only in one %zu / %zu, max |dD| %.3g, mean |dD| %.3g\n",
-                d.common_voxels, d.only_in_a, d.only_in_b, d.max_abs_tsdf, d.mean_abs_tsdf);
-  }
+  EXPECT_TRUE(coarse.checks.empty());
   ASSERT_GE(k.refreshes_incremental, 1u);
   EXPECT_GT(k.refresh_frames_kept, 0u);
   EXPECT_LT(ReintegratedShare(k), ReintegratedShare(c));
