@@ -158,7 +158,6 @@ struct FusedAs {
   Pose T_w_c = Pose::Identity();
   mapping::PoseUncertainty uncertainty;
   bool in_grid = false;  ///< it had depth
-  bool is_keyframe = false;
 };
 
 /// The pose uncertainty passed to the integrators with pose_aware_weights (ALGORITHMS.md §13):
@@ -239,11 +238,12 @@ struct Pipeline::State {
   // Written by one thread each, read after the joins.
   PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters;
   StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times;
-  std::vector<mapping::GridDifference> incremental_checks;  ///< refresh thread
-  std::vector<FrameRecord> records;                         ///< mapping thread
-  std::shared_ptr<mapping::TsdfGrid> primary;               ///< mapping thread (the only writer)
-  std::size_t landmarks = 0;                                ///< BA thread
-  bool interrupted = false;                                 ///< loader thread
+  std::vector<FrameRecord> records;            ///< mapping thread
+  std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
+  std::size_t landmarks = 0;                   ///< BA thread
+  bool interrupted = false;                    ///< loader thread
+  /// refresh.incremental_verify: each incremental build against the full rebuild (refresh thread).
+  std::vector<mapping::GridDifference> incremental_checks;
 
   void Fail(std::exception_ptr e) {
     {
@@ -1075,7 +1075,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         ++out->fused_frames;
         FusedAs as;
         as.T_w_c = T_w_k * f.T_ref_c;
-        as.is_keyframe = f.is_keyframe;
         const auto u = uncertainty.find(f.reference.value());
         if (u != uncertainty.end()) as.uncertainty = u->second;
         const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);

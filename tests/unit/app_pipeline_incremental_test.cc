@@ -91,8 +91,9 @@ TEST(PipelineIncrementalRefresh, EpsilonZeroEqualsTheFullRebuildAndLargerEpsilon
   }
 
   // epsilon 5 cm / 0.5 deg (a quarter voxel): the frames that BA moved less are kept (measured
-  // 1 of 229 re-integrated, against 170 of 182 with epsilon 0). Not verified, to keep the test
-  // short (with verification the last build differed from the full rebuild by mean |dD| 0.013).
+  // 0-1 of ~220 re-integrated, against 153-170 of ~180 with epsilon 0). Not verified, to keep the
+  // test short (with verification the last build differed from the full rebuild by mean |dD|
+  // 0.013).
   const IncrementalRun coarse = RunStreet(dir.path(), 0.05, 0.5, /*verify=*/false);
   const PipelineCounters& k = coarse.counters;
   std::printf("[ eps 5 cm ] %zu refreshes, %zu incremental, %zu frames re-integrated, %zu kept\n",
