@@ -14,9 +14,10 @@ namespace {
 constexpr char kPipelineMagic[4] = {'D', 'G', 'P', 'C'};
 constexpr char kTrackingMagic[4] = {'D', 'G', 'T', 'T'};
 constexpr char kBaMagic[4] = {'D', 'G', 'B', 'A'};
-// 2: PipelineCounters gained ba_covariances (the counters are stored as one POD block, so every
-// new counter is a new version).
-constexpr std::uint32_t kVersion = 2;
+// 2: PipelineCounters gained ba_covariances; 3: the incremental refresh's three counters (the
+// counters are stored as one POD block, so every new counter is a new version; then
+// scripts/upgrade_checkpoint_seeds.py rewrites the fuzz seeds).
+constexpr std::uint32_t kVersion = 3;
 static_assert(std::is_trivially_copyable_v<PipelineCounters>);
 
 std::map<std::string, std::string> ParseLines(const std::string& text) {
