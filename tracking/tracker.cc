@@ -42,6 +42,7 @@ void TrackerOptions::Check() const {
     fail("match_max_distance", "must be 0..256");
   if (!(match_ratio > 0.0 && match_ratio <= 1.0)) fail("match_ratio", "must be in (0, 1]");
   if (!(second_search_radius_px >= 0.0)) fail("second_search_radius_px", "must be >= 0");
+  if (!(same_point_px >= 0.0)) fail("same_point_px", "must be >= 0");
   if (min_inliers < 6) fail("min_inliers", "must be >= 6");
   if (!(sigma_px > 0.0)) fail("sigma_px", "must be > 0");
   if (!(max_landmark_depth_baselines > 0.0)) fail("max_landmark_depth_baselines", "must be > 0");
@@ -200,15 +201,32 @@ TrackingResult Tracker::Track(const Frame& frame) {
     const double sigma_z = z * z * options_.sigma_px * scale / (cam.fx * cam.baseline_m);
     return 1.0 / (sigma_z * sigma_z);
   };
+  const KeypointGrid grid(left.keypoints, camera_.width, camera_.height);
   // Landmark associated with each left keypoint (for the keyframe's KeyframeFeatures).
   std::vector<LandmarkId> kp_landmark(left.size());
-  // Creates landmarks from keypoints with a 3-D point that are not in `taken`.
+  // Creates landmarks from keypoints with a 3-D point that are not in `taken`, except next to a
+  // keypoint that has one (the same corner on another pyramid level: a duplicate landmark).
   auto create_landmarks = [&](const Pose& T_w_c, const std::vector<int>& taken) {
     int created = 0;
+    std::vector<char> occupied(left.size(), 0);
+    for (std::size_t k = 0; k < left.size(); ++k) occupied[k] = taken[k] >= 0;
     for (std::size_t k = 0; k < left.size(); ++k) {
       if (!std::isfinite(sp.u_right[k]) || taken[k] >= 0) continue;
       const Eigen::Vector3d& p_c = sp.p_c[k];
       if (p_c.z() > max_landmark_depth_m) continue;
+      if (options_.same_point_px > 0.0 && options_.no_duplicate_landmarks) {
+        const cv::Point2f pt = left.keypoints[k].pt;
+        const double r = options_.same_point_px * KeypointScale(left.keypoints[k]);
+        bool duplicate = false;
+        grid.ForEachNear(pt.x, pt.y, r, [&](int j) {
+          const cv::Point2f q = left.keypoints[static_cast<std::size_t>(j)].pt;
+          if (occupied[static_cast<std::size_t>(j)] &&
+              (q.x - pt.x) * (q.x - pt.x) + (q.y - pt.y) * (q.y - pt.y) <= r * r)
+            duplicate = true;
+        });
+        if (duplicate) continue;
+      }
+      occupied[k] = 1;
       Landmark l;
       l.p_w = T_w_c * p_c;
       std::memcpy(l.descriptor.data(), left.descriptors.ptr<unsigned char>(static_cast<int>(k)),
@@ -268,13 +286,13 @@ TrackingResult Tracker::Track(const Frame& frame) {
   }
 
   const Pose T_w_c_prior = s.T_w_c_last * s.velocity;
-  const KeypointGrid grid(left.keypoints, camera_.width, camera_.height);
   std::vector<Landmark>& lms = s.map.landmarks();
   // kp_to_lm[k]: index of the landmark matched to keypoint k (-1 none); kp_dist its distance.
   std::vector<int> kp_to_lm(left.size(), -1);
   std::vector<int> kp_dist(left.size(), std::numeric_limits<int>::max());
   std::vector<char> lm_matched(lms.size(), 0);
 
+  std::vector<std::pair<int, int>> candidates;  // (keypoint, Hamming) of one landmark's search
   auto search_by_projection = [&](const Pose& T_w_c, double radius_px) {
     const Pose T_c_w = T_w_c.inverse();
     for (std::size_t li = 0; li < lms.size(); ++li) {
@@ -286,7 +304,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
       if (!camera_.InImage(uv)) continue;
       const double r = radius_px * std::pow(level_scale, l.octave);
       const double ur_pred = uv.x() - cam.fx * cam.baseline_m / p.z();
-      int best = std::numeric_limits<int>::max(), second = best, best_k = -1;
+      int best = std::numeric_limits<int>::max(), best_k = -1;
+      candidates.clear();
       grid.ForEachNear(uv.x(), uv.y(), r, [&](int k) {
         const cv::KeyPoint& kp = left.keypoints[static_cast<std::size_t>(k)];
         if (std::abs(kp.octave - l.octave) > 2) return;
@@ -296,15 +315,26 @@ TrackingResult Tracker::Track(const Frame& frame) {
         if (std::isfinite(ur) && std::abs(ur - ur_pred) > r) return;
         const int d =
             DescriptorDistance(l.descriptor.data(), left.descriptors.ptr<unsigned char>(k));
+        candidates.emplace_back(k, d);
         if (d < best) {
-          second = best;
           best = d;
           best_k = k;
-        } else if (d < second) {
-          second = d;
         }
       });
       if (best_k < 0 || best > options_.match_max_distance) continue;
+      // Ratio test against the best candidate that is another point: a keypoint within
+      // same_point_px of the best one is the same corner detected on another pyramid level
+      // (docs/tracking.md "Landmark tracks").
+      const cv::Point2f best_pt = left.keypoints[static_cast<std::size_t>(best_k)].pt;
+      const double same_r = options_.same_point_px * std::pow(level_scale, l.octave);
+      int second = std::numeric_limits<int>::max();
+      for (const auto& [k, d] : candidates) {
+        if (k == best_k || d >= second) continue;
+        const cv::Point2f q = left.keypoints[static_cast<std::size_t>(k)].pt;
+        const double dx = q.x - best_pt.x, dy = q.y - best_pt.y;
+        if (same_r > 0.0 && dx * dx + dy * dy <= same_r * same_r) continue;
+        second = d;
+      }
       if (second != std::numeric_limits<int>::max() && best > options_.match_ratio * second)
         continue;
       const auto bk = static_cast<std::size_t>(best_k);
@@ -453,7 +483,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
   const Pose T_c_w = result.T_w_c.inverse();
   for (Landmark& l : lms) {
     const Eigen::Vector3d p = T_c_w * l.p_w;
-    if (p.z() > 0.1 && camera_.InImage(camera_.Project(p))) ++l.visible;
+    if (p.z() <= 0.1 || !camera_.InImage(camera_.Project(p))) continue;
+    ++l.visible;
   }
   std::vector<int> taken(left.size(), -1);
   for (std::size_t i = 0; i < corrs.size(); ++i) {

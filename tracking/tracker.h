@@ -62,6 +62,13 @@ struct TrackerOptions {
   /// Max Hamming distance of a temporal match, and best / second-best ratio.
   int match_max_distance = 90;
   double match_ratio = 0.85;
+  /// Keypoints within this distance of each other (pixels at level 0, times the level's scale)
+  /// are one corner found on two pyramid levels (FAST runs on each level): in the projection
+  /// search the second does not count as the second-best candidate of the ratio test, and with
+  /// `no_duplicate_landmarks` a keyframe makes no new landmark next to a keypoint that already
+  /// has one. 0 = off (the behaviour before 2026-12-14; docs/tracking.md "Landmark tracks").
+  double same_point_px = 2.0;
+  bool no_duplicate_landmarks = true;
   /// After the first pose, search again at the refined pose with this radius (0 = off) and
   /// refine once more: more inliers from landmarks the prior missed.
   double second_search_radius_px = 3.0;
