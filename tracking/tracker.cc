@@ -43,6 +43,10 @@ void TrackerOptions::Check() const {
   if (!(match_ratio > 0.0 && match_ratio <= 1.0)) fail("match_ratio", "must be in (0, 1]");
   if (!(second_search_radius_px >= 0.0)) fail("second_search_radius_px", "must be >= 0");
   if (!(same_point_px >= 0.0)) fail("same_point_px", "must be >= 0");
+  if (!(second_search_ratio > 0.0 && second_search_ratio <= 1.0))
+    fail("second_search_ratio", "must be in (0, 1]");
+  if (second_search_max_distance < 0 || second_search_max_distance > 256)
+    fail("second_search_max_distance", "must be 0..256");
   if (min_inliers < 6) fail("min_inliers", "must be >= 6");
   if (!(sigma_px > 0.0)) fail("sigma_px", "must be > 0");
   if (!(max_landmark_depth_baselines > 0.0)) fail("max_landmark_depth_baselines", "must be > 0");
@@ -293,7 +297,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
   std::vector<char> lm_matched(lms.size(), 0);
 
   std::vector<std::pair<int, int>> candidates;  // (keypoint, Hamming) of one landmark's search
-  auto search_by_projection = [&](const Pose& T_w_c, double radius_px) {
+  auto search_by_projection = [&](const Pose& T_w_c, double radius_px, double ratio,
+                                  int max_distance) {
     const Pose T_c_w = T_w_c.inverse();
     for (std::size_t li = 0; li < lms.size(); ++li) {
       if (lm_matched[li]) continue;
@@ -321,7 +326,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
           best_k = k;
         }
       });
-      if (best_k < 0 || best > options_.match_max_distance) continue;
+      if (best_k < 0 || best > max_distance) continue;
       // Ratio test against the best candidate that is another point: a keypoint within
       // same_point_px of the best one is the same corner detected on another pyramid level
       // (docs/tracking.md "Landmark tracks").
@@ -335,8 +340,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
         if (same_r > 0.0 && dx * dx + dy * dy <= same_r * same_r) continue;
         second = d;
       }
-      if (second != std::numeric_limits<int>::max() && best > options_.match_ratio * second)
-        continue;
+      if (second != std::numeric_limits<int>::max() && best > ratio * second) continue;
       const auto bk = static_cast<std::size_t>(best_k);
       if (best < kp_dist[bk]) {
         if (kp_to_lm[bk] >= 0) lm_matched[static_cast<std::size_t>(kp_to_lm[bk])] = 0;
@@ -415,9 +419,11 @@ TrackingResult Tracker::Track(const Frame& frame) {
   bool ok = false;
   {
     ScopedTimer t(&frame_times, "match");
-    search_by_projection(T_w_c_prior, options_.search_radius_px);
+    search_by_projection(T_w_c_prior, options_.search_radius_px, options_.match_ratio,
+                         options_.match_max_distance);
     if (count_matches() < options_.min_matches) {
-      search_by_projection(T_w_c_prior, options_.search_radius_px * options_.wide_search_factor);
+      search_by_projection(T_w_c_prior, options_.search_radius_px * options_.wide_search_factor,
+                           options_.match_ratio, options_.match_max_distance);
     }
     result.matches = count_matches();
   }
@@ -450,7 +456,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
     const Pose first = refined.T_w_c;
     {
       ScopedTimer t(&frame_times, "match");
-      search_by_projection(first, options_.second_search_radius_px);
+      search_by_projection(first, options_.second_search_radius_px, options_.second_search_ratio,
+                           options_.second_search_max_distance);
     }
     ScopedTimer t(&frame_times, "pose");
     const PoseRefineResult keep = refined;

@@ -72,6 +72,10 @@ struct TrackerOptions {
   /// After the first pose, search again at the refined pose with this radius (0 = off) and
   /// refine once more: more inliers from landmarks the prior missed.
   double second_search_radius_px = 3.0;
+  /// Ratio test and max Hamming distance of that second search (the tight radius around the
+  /// refined pose already separates most candidates).
+  double second_search_ratio = 0.85;
+  int second_search_max_distance = 90;
   /// Fewer refined inliers than this: tracking lost.
   int min_inliers = 20;
   /// Measurement sigma at pyramid level 0, pixels (times the level's scale above).

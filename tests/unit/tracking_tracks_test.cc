@@ -341,6 +341,10 @@ TEST(TrackerTracks, DiagnoseSequence) {
         o.features.oversample = v;
       else if (key == "grid_cell_px")
         o.features.grid_cell_px = static_cast<int>(v);
+      else if (key == "second_search_ratio")
+        o.second_search_ratio = v;
+      else if (key == "second_search_max_distance")
+        o.second_search_max_distance = static_cast<int>(v);
       else if (key == "max_unseen_frames")
         o.map.max_unseen_frames = static_cast<int>(v);
       else if (key == "min_found_ratio")
@@ -353,6 +357,44 @@ TEST(TrackerTracks, DiagnoseSequence) {
   }
   const bool diagnose = std::getenv("DG_TRACKS_FAST") == nullptr;
   Print(RunTracks(*reader, frames, o, diagnose));
+}
+
+}  // namespace
+}  // namespace dg::tracking
+
+namespace dg::tracking {
+namespace {
+
+// The same corner found on two pyramid levels is one point (TrackerOptions::same_point_px): on
+// the test street (22 frames, 1 m per frame, exact poses) landmarks are seen by more keyframes,
+// about half as many are made (the duplicates), and the trajectory is as accurate as with the
+// option off. Measured 2026-12-14: keyframes per landmark 1.40 -> 1.59, in >= 3 keyframes
+// 8.5 -> 14.1 %, landmarks 6816 -> 3485, ATE 0.014 -> 0.015 m, RPE 1.47 -> 1.57 % per metre
+// (30 frames: 1.46 -> 1.67, ATE 0.026 -> 0.024 m, RPE 1.70 -> 1.98 %).
+TEST(TrackerTracks, SamePointOnTwoLevelsMakesLongerTracks) {
+  test::TempDir dir;
+  test::WriteSyntheticStreet(dir.path(), 36, /*write_mesh=*/false);  // 22 tracked
+  const auto reader = OpenDataset(dir.path());
+  TrackerOptions off;
+  off.same_point_px = 0.0;
+  const TrackStats before = RunTracks(*reader, 22, off, false);
+  const TrackStats after = RunTracks(*reader, 22, TrackerOptions(), false);
+  RecordProperty("keyframes_per_landmark_before", std::to_string(before.mean_keyframes));
+  RecordProperty("keyframes_per_landmark_after", std::to_string(after.mean_keyframes));
+  RecordProperty("ate_before_m", std::to_string(before.ate_rmse_m));
+  RecordProperty("ate_after_m", std::to_string(after.ate_rmse_m));
+  EXPECT_EQ(before.lost, 0u);
+  EXPECT_EQ(after.lost, 0u);
+  EXPECT_EQ(after.keyframes, before.keyframes);
+  EXPECT_LT(before.mean_keyframes, 1.5);
+  EXPECT_GT(after.mean_keyframes, 1.52);
+  EXPECT_GT(after.share_three, 0.12);
+  EXPECT_LT(static_cast<double>(after.landmarks), 0.6 * static_cast<double>(before.landmarks));
+  // Accuracy against the exact poses: ATE under 2.5 cm and within 5 mm of the option off; the
+  // per-frame RPE (frame noise, 1.5-2.0 % over 20-30 frames) within 25 %.
+  EXPECT_LT(after.ate_rmse_m, 0.025);
+  EXPECT_LT(after.ate_rmse_m, before.ate_rmse_m + 0.005);
+  EXPECT_LT(after.rpe_trans_per_m, 1.25 * before.rpe_trans_per_m);
 }
 
 }  // namespace
