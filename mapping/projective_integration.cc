@@ -273,31 +273,43 @@ std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
 
 }  // namespace
 
+namespace {
+
+/// Accessors of one grid's trees (the colour tree optional).
+struct GridAccessors {
+  explicit GridAccessors(TsdfGrid::Impl& g) : tsdf(g.tsdf->tree()), weight(g.weight->tree()) {
+    if (g.color) {
+      color = std::make_unique<openvdb::tree::ValueAccessor<ColorTree>>(g.color->tree());
+    }
+  }
+  /// The leaves of the block at `origin`, false when it is not allocated. The trees share one
+  /// topology (TsdfGrid invariant): when the tsdf leaf exists the others do too.
+  bool Probe(const openvdb::Coord& origin, BlockRefs* b) {
+    b->tsdf = tsdf.probeLeaf(origin);
+    if (b->tsdf == nullptr) return false;
+    b->weight = weight.probeLeaf(origin);
+    if (color) b->color = color->probeLeaf(origin);
+    assert(b->weight && (!color || b->color));
+    return true;
+  }
+  openvdb::tree::ValueAccessor<TsdfTree> tsdf;
+  openvdb::tree::ValueAccessor<WeightTree> weight;
+  std::unique_ptr<openvdb::tree::ValueAccessor<ColorTree>> color;
+};
+
+}  // namespace
+
 std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
   assert(grid != nullptr);
   const std::vector<std::uint64_t> keys = BandBlockKeys(f);
   // Existing blocks are looked up serially; new leaves are built in parallel (their first touch
   // of fresh memory dominates) and inserted serially: OpenVDB trees are not safe for concurrent
   // topology changes.
-  TsdfGrid::Impl& g = grid->impl();
-  openvdb::tree::ValueAccessor<TsdfTree> tsdf_acc(g.tsdf->tree());
-  openvdb::tree::ValueAccessor<WeightTree> weight_acc(g.weight->tree());
-  std::unique_ptr<openvdb::tree::ValueAccessor<ColorTree>> color_acc;
-  if (g.color)
-    color_acc = std::make_unique<openvdb::tree::ValueAccessor<ColorTree>>(g.color->tree());
+  GridAccessors acc(grid->impl());
   std::vector<BlockRefs> blocks(keys.size());
   std::vector<std::size_t> missing;
   for (std::size_t i = 0; i < keys.size(); ++i) {
-    const openvdb::Coord origin = KeyToOrigin(keys[i]);
-    blocks[i].tsdf = tsdf_acc.probeLeaf(origin);
-    if (blocks[i].tsdf == nullptr) {
-      missing.push_back(i);
-      continue;
-    }
-    // The trees share one topology (TsdfGrid invariant): the other leaves exist too.
-    blocks[i].weight = weight_acc.probeLeaf(origin);
-    if (color_acc) blocks[i].color = color_acc->probeLeaf(origin);
-    assert(blocks[i].weight && (!color_acc || blocks[i].color));
+    if (!acc.Probe(KeyToOrigin(keys[i]), &blocks[i])) missing.push_back(i);
   }
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, missing.size(), 16), [&](const auto& r) {
     for (std::size_t m = r.begin(); m != r.end(); ++m) {
@@ -305,35 +317,24 @@ std::vector<BlockRefs> AllocateBlocks(const PreparedFrame& f, TsdfGrid* grid) {
       const openvdb::Coord origin = KeyToOrigin(keys[missing[m]]);
       b.tsdf = new TsdfLeaf(origin, kTsdfBackground, false);
       b.weight = new WeightLeaf(origin, kWeightBackground, false);
-      if (color_acc) b.color = new ColorLeaf(origin, kColorBackground, false);
+      if (acc.color) b.color = new ColorLeaf(origin, kColorBackground, false);
     }
   });
   for (const std::size_t i : missing) {  // the trees take ownership
-    tsdf_acc.addLeaf(blocks[i].tsdf);
-    weight_acc.addLeaf(blocks[i].weight);
-    if (color_acc) color_acc->addLeaf(blocks[i].color);
+    acc.tsdf.addLeaf(blocks[i].tsdf);
+    acc.weight.addLeaf(blocks[i].weight);
+    if (acc.color) acc.color->addLeaf(blocks[i].color);
   }
   return blocks;
 }
 
 std::vector<BlockRefs> FindBlocks(const PreparedFrame& f, TsdfGrid* grid) {
   assert(grid != nullptr);
-  TsdfGrid::Impl& g = grid->impl();
-  openvdb::tree::ValueAccessor<TsdfTree> tsdf_acc(g.tsdf->tree());
-  openvdb::tree::ValueAccessor<WeightTree> weight_acc(g.weight->tree());
-  std::unique_ptr<openvdb::tree::ValueAccessor<ColorTree>> color_acc;
-  if (g.color)
-    color_acc = std::make_unique<openvdb::tree::ValueAccessor<ColorTree>>(g.color->tree());
+  GridAccessors acc(grid->impl());
   std::vector<BlockRefs> blocks;
   for (const std::uint64_t key : BandBlockKeys(f)) {
-    const openvdb::Coord origin = KeyToOrigin(key);
     BlockRefs b;
-    b.tsdf = tsdf_acc.probeLeaf(origin);
-    if (b.tsdf == nullptr) continue;
-    b.weight = weight_acc.probeLeaf(origin);
-    if (color_acc) b.color = color_acc->probeLeaf(origin);
-    assert(b.weight && (!color_acc || b.color));
-    blocks.push_back(b);
+    if (acc.Probe(KeyToOrigin(key), &b)) blocks.push_back(b);
   }
   return blocks;
 }

@@ -10,6 +10,7 @@
 #include "app/pipeline.h"
 #include "core/error.h"
 #include "io/dataset_reader.h"
+#include "tests/support/street_pipeline.h"
 #include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
 
@@ -18,21 +19,8 @@ namespace {
 
 // The 30-frame stereo street of app_pipeline_test.cc with a refresh after every usable BA.
 PipelineOptions StreetOptions(const std::string& dir) {
-  PipelineOptions o;
-  o.pose_source = PoseSource::kVo;
-  o.integrator = "weighted";
-  o.grid.voxel_size_m = 0.2;
-  o.grid.truncation_m = 0.8;
-  o.integrator_options.min_depth_m = 2.0;
-  o.integrator_options.max_depth_m = 12.0;
-  o.dense_stereo.downscale = 1;
-  o.dense_stereo.max_disparity_px = 64;
-  o.max_frames = 30;
-  o.ba.local.local_window_keyframes = 5;
-  o.refresh.min_translation_m = 1e-4;
-  o.refresh.min_rotation_deg = 1e-3;
+  PipelineOptions o = test::StreetPipelineOptions(dir);
   o.refresh.incremental = true;
-  o.keyframes.spill_dir = dir + "/spill";
   return o;
 }
 

@@ -18,6 +18,7 @@
 #include "io/ply.h"
 #include "io/synth/generator.h"
 #include "mapping/mesh_extraction.h"
+#include "tests/support/street_pipeline.h"
 #include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
 
@@ -206,23 +207,7 @@ void MakeStreet(const std::string& dir) {
 }
 
 // Stereo VO + BA + refresh after every usable BA on that street, 30 frames.
-PipelineOptions StreetOptions(const std::string& dir) {
-  PipelineOptions o;
-  o.pose_source = PoseSource::kVo;
-  o.integrator = "weighted";
-  o.grid.voxel_size_m = 0.2;
-  o.grid.truncation_m = 0.8;
-  o.integrator_options.min_depth_m = 2.0;
-  o.integrator_options.max_depth_m = 12.0;  // SGBM at 620 px: 1 px of disparity is 0.8 m at 12 m
-  o.dense_stereo.downscale = 1;
-  o.dense_stereo.max_disparity_px = 64;
-  o.max_frames = 30;
-  o.ba.local.local_window_keyframes = 5;
-  o.refresh.min_translation_m = 1e-4;  // refresh after every usable BA
-  o.refresh.min_rotation_deg = 1e-3;
-  o.keyframes.spill_dir = dir + "/spill";
-  return o;
-}
+PipelineOptions StreetOptions(const std::string& dir) { return test::StreetPipelineOptions(dir); }
 
 eval::TrajectoryErrors ErrorsAgainstGt(const DatasetReader& reader, const Trajectory& est) {
   Trajectory gt;
