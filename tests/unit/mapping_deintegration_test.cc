@@ -181,7 +181,7 @@ TEST(WeightedDeintegration, RemovingFramesFromTheRoomMatchesAGridWithoutThem) {
   EXPECT_GT(total.voxels_removed, 1000u);  // voxels only B observed
   EXPECT_EQ(d.only_a, 0u);
   EXPECT_EQ(d.only_b, 0u);
-  EXPECT_LT(d.max_dd, 2e-6);  // measured 4.2e-7
+  EXPECT_LT(d.max_dd, 2e-6);     // measured 4.2e-7
   EXPECT_EQ(d.max_rel_dw, 0.0);  // integer sums of w = 1 are exact in float
   // Colour is rounded to 8 bits after every blend, so its inverse is not exact.
   EXPECT_LE(d.max_dc, 8);  // measured 5
@@ -225,7 +225,7 @@ TEST(WeightedDeintegration, ErrorGrowsWithTheShareOfTheRemovedWeight) {
       d.max_rel_dw, d.max_dc);
   EXPECT_EQ(total.voxels_saturated, 0u);
   EXPECT_EQ(d.only_a, 0u);
-  EXPECT_GT(d.max_kappa, 100.0);  // the ill-conditioned case occurs in this scene
+  EXPECT_GT(d.max_kappa, 100.0);        // the ill-conditioned case occurs in this scene
   EXPECT_LT(d.max_dd_per_kappa, 5e-6);  // measured 5.2e-7 (max |dD| 6e-4 at kappa 7e3)
 }
 
