@@ -238,7 +238,11 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   EXPECT_EQ(c.frames_lost, 0u);
   EXPECT_EQ(c.frames_fused_primary, 30u);
   EXPECT_GE(c.keyframes, 3u);
-  EXPECT_GE(c.ba_runs, c.keyframes - 1);  // local BAs (some may be merged) + the global one
+  // Local BAs + the final global one. Under load the BA thread takes the keyframes that queued
+  // up while it was solving into one problem, so the count depends on the machine: at least one
+  // local and the global, at most one run per keyframe after the first plus the final one.
+  EXPECT_GE(c.ba_runs, 2u);
+  EXPECT_LE(c.ba_runs, c.keyframes);
   EXPECT_GE(c.global_ba_runs, 1u);
   EXPECT_GE(c.refreshes, 1u);
   // No frame is lost through the snapshots, catch-ups and swaps: every frame read (none lost or
