@@ -728,26 +728,31 @@ KeyframeStore::Stats KeyframeStore::stats() const {
 
 void KeyframeStore::Save(const std::string& dir, const std::string& previous_dir) const {
   std::lock_guard<std::mutex> save_lock(state_->save_mutex);
-  struct Record {
-    std::shared_ptr<const std::string> bytes;  // null: copy spill_file
-    std::string spill_file;
-  };
-  std::vector<KeyframeInfo> keyframes;
-  std::vector<FusedFrameInfo> fused;
-  std::vector<Record> records;
-  std::uint64_t pose_version = 0;
-  {
-    std::lock_guard<std::mutex> lock(state_->mutex);
-    keyframes.reserve(state_->entries.size());
-    for (const auto& e : state_->entries) keyframes.push_back(DeepCopy(e.info));
-    for (const auto& item : state_->items) {
-      fused.push_back(item.info);
-      records.push_back(
-          {item.record, item.record ? std::string() : state_->SpillPath(item.info.sequence)});
-    }
-    pose_version = state_->pose_version;
-  }
+  WriteSnapshot(TakeSnapshot(), dir, previous_dir);
+}
 
+KeyframeStore::Snapshot KeyframeStore::TakeSnapshot() const {
+  Snapshot snapshot;
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  snapshot.pose_version = state_->pose_version;
+  snapshot.keyframes.reserve(state_->entries.size());
+  for (const auto& e : state_->entries) snapshot.keyframes.push_back(DeepCopy(e.info));
+  snapshot.fused.reserve(state_->items.size());
+  snapshot.records.reserve(state_->items.size());
+  snapshot.spill_files.reserve(state_->items.size());
+  for (const auto& item : state_->items) {
+    snapshot.fused.push_back(item.info);
+    snapshot.records.push_back(item.record);
+    snapshot.spill_files.push_back(item.record ? std::string()
+                                               : state_->SpillPath(item.info.sequence));
+  }
+  return snapshot;
+}
+
+void KeyframeStore::WriteSnapshot(const Snapshot& snapshot, const std::string& dir,
+                                  const std::string& previous_dir) {
+  const std::vector<KeyframeInfo>& keyframes = snapshot.keyframes;
+  const std::vector<FusedFrameInfo>& fused = snapshot.fused;
   EnsureDirectory(dir);
   const std::string tmp = dir + "/tmp";
   std::error_code ec;
@@ -757,7 +762,7 @@ void KeyframeStore::Save(const std::string& dir, const std::string& previous_dir
 
   Writer manifest;
   manifest.Magic(kManifestMagic, kFormatVersion);
-  manifest.Pod<std::uint64_t>(pose_version);
+  manifest.Pod<std::uint64_t>(snapshot.pose_version);
   manifest.Pod<std::uint64_t>(keyframes.size());
   for (const auto& info : keyframes) WriteInfo(info, &manifest);
   manifest.Pod<std::uint64_t>(fused.size());
@@ -778,11 +783,11 @@ void KeyframeStore::Save(const std::string& dir, const std::string& previous_dir
     const std::size_t size = fused[i].image_bytes;
     // Load verifies the hash and the sequence of every record, linked or written.
     if (!previous.empty() && link(previous + "/" + RecordFileName(i), file, size)) {
-    } else if (records[i].bytes) {
-      WriteBytesAtomically(file, *records[i].bytes);
-    } else if (!link(records[i].spill_file, file, size)) {
-      const std::string bytes = ReadFileBytes(records[i].spill_file);
-      VerifyRecord(bytes, i, records[i].spill_file);
+    } else if (snapshot.records[i]) {
+      WriteBytesAtomically(file, *snapshot.records[i]);
+    } else if (!link(snapshot.spill_files[i], file, size)) {
+      const std::string bytes = ReadFileBytes(snapshot.spill_files[i]);
+      VerifyRecord(bytes, i, snapshot.spill_files[i]);
       WriteBytesAtomically(file, bytes);
     }
     WriteFusedInfo(fused[i], &manifest);

@@ -190,6 +190,24 @@ class KeyframeStore {
   /// `dir` itself by default) or the spill folder holds it already: a checkpoint writes only the
   /// frames added since the last one.
   void Save(const std::string& dir, const std::string& previous_dir = "") const;
+
+  /// What Save writes, in two steps so that the write can happen on another thread: TakeSnapshot
+  /// copies the state under the store's lock (keyframe infos deep-copied, image records shared,
+  /// never modified), WriteSnapshot writes it as Save does. Adds and pose updates after
+  /// TakeSnapshot are not in it. Save(dir, previous) == WriteSnapshot(TakeSnapshot(), dir,
+  /// previous). The spill files a snapshot names live as long as the store: write it before the
+  /// store is destroyed.
+  struct Snapshot {
+    std::uint64_t pose_version = 0;
+    std::vector<KeyframeInfo> keyframes;
+    std::vector<FusedFrameInfo> fused;
+    /// Per fused frame: its compressed images, or null when they are in spill_files[i].
+    std::vector<std::shared_ptr<const std::string>> records;
+    std::vector<std::string> spill_files;
+  };
+  Snapshot TakeSnapshot() const;
+  static void WriteSnapshot(const Snapshot& snapshot, const std::string& dir,
+                            const std::string& previous_dir = "");
   /// A new store with the content of the checkpoint in `dir` (see Save) and the given options
   /// (spilling follows the new budget). Throws InputError naming the file when dir/CURRENT or a
   /// checkpoint file is missing, truncated or corrupt (checksums are verified).

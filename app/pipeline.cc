@@ -129,6 +129,15 @@ struct TrackedFrame {
   std::shared_ptr<const std::string> checkpoint_tracking;
 };
 
+/// A checkpoint taken by the mapping thread at a frame boundary, written by the checkpoint
+/// thread (docs/pipeline.md "Checkpoints"): copies, so the other threads go on meanwhile.
+struct CheckpointJob {
+  PipelineCheckpoint checkpoint;
+  std::unique_ptr<const mapping::TsdfGrid> primary;  ///< a copy of the primary grid
+  std::optional<KeyframeStore::Snapshot> store;      ///< with BA
+  std::promise<void> written;                        ///< set when committed
+};
+
 struct BaRequest {
   KeyframeId keyframe;  ///< the new keyframe (invalid for the final request)
   std::vector<std::pair<LandmarkId, Eigen::Vector3d>> new_landmarks;  ///< map frame
@@ -179,7 +188,8 @@ struct Pipeline::State {
       : loaded(o.queue_capacity),
         tracked(o.queue_capacity),
         ba_requests(1024),
-        refresh_requests(1024) {}
+        refresh_requests(1024),
+        checkpoint_jobs(1) {}
 
   // Set in the constructor.
   Camera camera;
@@ -198,6 +208,7 @@ struct Pipeline::State {
   BoundedQueue<TrackedFrame> tracked;
   BoundedQueue<BaRequest> ba_requests;
   BoundedQueue<RefreshRequest> refresh_requests;
+  BoundedQueue<CheckpointJob> checkpoint_jobs;
 
   // Failure of any thread: the first exception wins, every queue closes.
   std::mutex error_mutex;
@@ -236,8 +247,10 @@ struct Pipeline::State {
   std::atomic<bool> ba_running{false}, refresh_running{false};
 
   // Written by one thread each, read after the joins.
-  PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters;
-  StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times;
+  PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters,
+      checkpoint_counters;
+  StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times,
+      checkpoint_times;
   std::vector<FrameRecord> records;            ///< mapping thread
   std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
   std::size_t landmarks = 0;                   ///< BA thread
@@ -256,6 +269,7 @@ struct Pipeline::State {
     tracked.Close();
     ba_requests.Close();
     refresh_requests.Close();
+    checkpoint_jobs.Close();
     std::lock_guard<std::mutex> lock(slot_mutex);
     slot_cv.notify_all();
   }
@@ -529,23 +543,20 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.keyframes = c.keyframes;
       if (o.refresh.enabled) publish_store_size();
     }
-    // A checkpoint of the state after frame `index` (docs/pipeline.md "Checkpoints"), written
-    // at the next frame boundary: every thread's part is consistent with that frame.
-    auto write_checkpoint = [&](std::size_t index, const std::string& tracking_state) {
+    // A checkpoint of the state after frame `index` (docs/pipeline.md "Checkpoints"), taken at
+    // the next frame boundary, where every thread's part is consistent with that frame: the BA
+    // thread's state, a snapshot of the store and a copy of the primary grid. The checkpoint
+    // thread writes it; this thread stalls only for the copies, and for the previous checkpoint
+    // if that is still being written (one in flight, one grid copy).
+    std::future<void> previous_written;
+    auto take_checkpoint = [&](std::size_t index, const std::string& tracking_state) {
       const auto t0 = Clock::now();
-      const std::string& dir = o.checkpoint.dir;
-      EnsureDirectory(dir);
-      std::string previous;
-      try {
-        previous = CurrentCheckpointFolder(dir);
-      } catch (const InputError&) {
-        // the first checkpoint
+      if (previous_written.valid()) {
+        previous_written.wait();  // broken (the writer failed): the run is failing
+        if (s.failed) return;
       }
-      const std::string tmp = dir + "/tmp";
-      std::error_code ec;
-      std::filesystem::remove_all(tmp, ec);  // left by a crashed checkpoint
-      EnsureDirectory(tmp);
-      PipelineCheckpoint ck;
+      CheckpointJob job;
+      PipelineCheckpoint& ck = job.checkpoint;
       if (s.use_store) {
         // The BA thread answers in queue order, after every keyframe before the checkpoint; a
         // running solve is aborted so that the answer comes soon.
@@ -556,9 +567,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         if (!s.ba_requests.Push(std::move(request))) return;  // failing: no checkpoint
         s.ba_abort = true;
         ck.ba_state = answer.get();
-        s.store->Save(tmp + "/store", previous.empty() ? "" : previous + "/store");
+        job.store = s.store->TakeSnapshot();
       }
-      s.primary->Save(tmp + "/primary.vdb");
+      job.primary = std::make_unique<const mapping::TsdfGrid>(s.primary->Clone());
       ck.fingerprint = o.checkpoint.fingerprint;
       ck.next_index = index + 1;
       ck.counters = c;
@@ -573,17 +584,15 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       ck.frames_in_grid = frames_in_grid;
       ck.keyframes_in_grid = keyframes_in_grid;
       ck.tracking_state = tracking_state;
-      WriteBytesAtomically(tmp + "/pipeline.bin", ck.Encode());
-      const std::string folder = CommitCheckpointFolder(dir, tmp);
-      ++c.checkpoints;
+      previous_written = job.written.get_future();
+      s.checkpoint_jobs.Push(std::move(job));  // closed: failing, nothing to write
       times.Add("checkpoint", MsSince(t0));
-      Log().debug("run: checkpoint {} after frame {} ({:.0f} ms)", folder, index, MsSince(t0));
     };
     std::optional<std::pair<std::size_t, std::shared_ptr<const std::string>>> pending_checkpoint;
 
     while (std::optional<TrackedFrame> item = s.tracked.Pop()) {
       if (pending_checkpoint) {
-        write_checkpoint(pending_checkpoint->first, *pending_checkpoint->second);
+        take_checkpoint(pending_checkpoint->first, *pending_checkpoint->second);
         pending_checkpoint.reset();
       }
       swap_if_ready();
@@ -683,6 +692,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
     }
+    s.checkpoint_jobs.Close();  // the checkpoint thread writes what it holds, then ends
     if (s.failed) return;
 
     // End of the data: final BA, final refresh, swap (DESIGN.md step 8).
@@ -1263,6 +1273,39 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     s.slot_cv.notify_all();
   };
 
+  // ---- checkpoint thread: writes the checkpoints the mapping thread takes, one at a time, into
+  // checkpoint.dir/tmp, then commits the folder (CURRENT names it; a crash at any point leaves
+  // the previous checkpoint readable).
+  auto checkpoint_body = [&] {
+    while (std::optional<CheckpointJob> job = s.checkpoint_jobs.Pop()) {
+      const auto t0 = Clock::now();
+      const std::string& dir = o.checkpoint.dir;
+      EnsureDirectory(dir);
+      std::string previous;
+      try {
+        previous = CurrentCheckpointFolder(dir);
+      } catch (const InputError&) {
+        // the first checkpoint
+      }
+      const std::string tmp = dir + "/tmp";
+      std::error_code ec;
+      std::filesystem::remove_all(tmp, ec);  // left by a crashed checkpoint
+      EnsureDirectory(tmp);
+      if (job->store) {
+        KeyframeStore::WriteSnapshot(*job->store, tmp + "/store",
+                                     previous.empty() ? "" : previous + "/store");
+      }
+      job->primary->Save(tmp + "/primary.vdb");
+      WriteBytesAtomically(tmp + "/pipeline.bin", job->checkpoint.Encode());
+      const std::string folder = CommitCheckpointFolder(dir, tmp);
+      ++s.checkpoint_counters.checkpoints;
+      s.checkpoint_times.Add("checkpoint_write", MsSince(t0));
+      Log().debug("run: checkpoint {} after frame {} written ({:.0f} ms)", folder,
+                  job->checkpoint.next_index - 1, MsSince(t0));
+      job->written.set_value();
+    }
+  };
+
   if (s.resume) {  // counters continue from the checkpoint's (each thread keeps its own fields)
     s.loader_counters = s.tracking_counters = s.mapping_counters = s.resume->counters;
     if (s.resumed_ba) s.ba_counters = s.resumed_ba->counters;
@@ -1273,6 +1316,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   threads.emplace_back(guarded(mapping_body));
   if (s.use_store) threads.emplace_back(guarded(ba_body));
   if (o.refresh.enabled) threads.emplace_back(guarded(refresh_body));
+  if (o.checkpoint.every_frames > 0) threads.emplace_back(guarded(checkpoint_body));
   // If BA or refresh is off, its "done" flag is set now so the mapping thread never waits on it.
   if (!s.use_store || !o.refresh.enabled) {
     std::lock_guard<std::mutex> lock(s.slot_mutex);
@@ -1342,11 +1386,13 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   c.global_ba_runs = s.ba_counters.global_ba_runs;
   c.loops_accepted = s.ba_counters.loops_accepted;
   c.loops_rejected = s.ba_counters.loops_rejected;
+  c.checkpoints = s.checkpoint_counters.checkpoints;
   r.times.Merge(s.loader_times);
   r.times.Merge(s.tracking_times);
   r.times.Merge(s.mapping_times);
   r.times.Merge(s.ba_times);
   r.times.Merge(s.refresh_times);
+  r.times.Merge(s.checkpoint_times);
   r.incremental_checks = std::move(s.incremental_checks);
   for (const FrameRecord& f : s.records) {
     Pose T_w_c = f.T_o_c;

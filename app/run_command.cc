@@ -410,7 +410,7 @@ int RunRun(const RunArgs& args) {
   nlohmann::json timing;
   for (const char* stage : {"read", "track", "dense_stereo", "filter", "integrate", "store_frame",
                             "ba", "ba_global", "refresh", "refresh_incremental", "refresh_copy",
-                            "replay", "swap_stall", "checkpoint", "mesh"}) {
+                            "replay", "swap_stall", "checkpoint", "checkpoint_write", "mesh"}) {
     timing[stage] = TimingJson(times.Summary(stage));
   }
   report["timing_ms"] = timing;

@@ -84,9 +84,19 @@ TsdfGrid& TsdfGrid::operator=(TsdfGrid&&) noexcept = default;
 TsdfGrid TsdfGrid::Clone() const {
   auto impl = std::make_unique<Impl>();
   impl->options = impl_->options;
+  // Grid::deepCopy copies the transform through Transform's constructor, which re-derives a
+  // linear map from its matrix (the voxel size and the inverse scales change in the last bit),
+  // so a clone would map world points to voxels slightly differently from the original (a
+  // resumed run then differed from an uninterrupted one). The clone shares the original's
+  // transforms instead: they are never modified after construction.
   impl->tsdf = impl_->tsdf->deepCopy();
+  impl->tsdf->setTransform(impl_->tsdf->transformPtr());
   impl->weight = impl_->weight->deepCopy();
-  if (impl_->color) impl->color = impl_->color->deepCopy();
+  impl->weight->setTransform(impl_->weight->transformPtr());
+  if (impl_->color) {
+    impl->color = impl_->color->deepCopy();
+    impl->color->setTransform(impl_->color->transformPtr());
+  }
   impl->metadata = impl_->metadata;
   return TsdfGrid(std::move(impl));
 }

@@ -554,6 +554,39 @@ TEST(KeyframeStoreTest, SaveLoadRoundTrip) {
   ExpectSameStore(loaded, KeyframeStore::Load(ckpt, options));
 }
 
+// The checkpoint thread's path: a snapshot taken now and written later holds the store as it was
+// when taken, although keyframes were added, poses moved and records spilled in between.
+TEST(KeyframeStoreTest, ASnapshotWrittenLaterHoldsTheStoreAsTaken) {
+  test::TempDir dir;
+  KeyframeStoreOptions options;
+  options.memory_budget_mb = 0.05;
+  options.spill_dir = dir / "spill";
+  KeyframeStore store(options);
+  FillForCheckpoint(&store, 5);
+  const std::size_t spilled_when_taken = store.stats().spilled;
+  const std::size_t fused_when_taken = store.FusedFrames().size();  // keyframes and frames
+  const KeyframeStore::Snapshot snapshot = store.TakeSnapshot();
+  ASSERT_EQ(snapshot.keyframes.size(), 5u);
+  ASSERT_EQ(snapshot.fused.size(), fused_when_taken);
+
+  Pose moved = store.T_w_c(KeyframeId(2));
+  moved.translation() += Eigen::Vector3d(0.5, 0.0, 0.0);
+  store.SetPoses({{KeyframeId(2), moved}});
+  store.Add(MakeKeyframe(5, 96, 72));
+  store.Add(MakeKeyframe(6, 96, 72));
+  ASSERT_GT(store.stats().spilled, spilled_when_taken);  // records in the snapshot spilled since
+
+  const std::string ckpt = dir / "ckpt";
+  KeyframeStore::WriteSnapshot(snapshot, ckpt);
+  EXPECT_EQ(ReadText(ckpt + "/CURRENT"), "ckpt_0");
+  const KeyframeStore loaded = KeyframeStore::Load(ckpt, InMemoryOptions());
+  KeyframeStore as_taken(InMemoryOptions());
+  FillForCheckpoint(&as_taken, 5);
+  ExpectSameStore(as_taken, loaded);
+  EXPECT_EQ(loaded.pose_version(), 0u);
+  EXPECT_TRUE(loaded.T_w_c(KeyframeId(2)).isApprox(as_taken.T_w_c(KeyframeId(2))));
+}
+
 TEST(KeyframeStoreTest, CorruptCheckpointIsAnInputErrorNamingTheFile) {
   test::TempDir dir;
   KeyframeStore store(InMemoryOptions());

@@ -9,6 +9,7 @@
 
 #include "mapping/integrator.h"
 #include "mapping/tsdf_grid.h"
+#include "mapping/vdb_types.h"
 #include "tests/support/test_support.h"
 #include "tests/unit/mapping_test_util.h"
 
@@ -131,6 +132,15 @@ TEST(TsdfGrid, CloneIsDeepAndMoveKeepsTheData) {
   TsdfGrid copy = grid.Clone();
   ExpectSameVoxels(grid, copy);
   EXPECT_EQ(copy.metadata(), grid.metadata());
+  // The same voxel transform to the last bit (Grid::deepCopy alone re-derives it: the voxel size
+  // and inverse scales changed in the last bit, and a resumed run differed).
+  const openvdb::math::Transform &a = grid.impl().tsdf->transform(),
+                                 &b = copy.impl().tsdf->transform();
+  EXPECT_EQ(a.voxelSize(), b.voxelSize());
+  EXPECT_EQ(*a.baseMap()->getAffineMap(), *b.baseMap()->getAffineMap());
+  for (const openvdb::Vec3d p : {openvdb::Vec3d(0.3, -1.7, 2.9), openvdb::Vec3d(12.01, 0.0, -5.5)}) {
+    EXPECT_EQ(a.worldToIndex(p), b.worldToIndex(p));
+  }
   // Fusing more into the original leaves the clone untouched.
   const std::size_t before = copy.ActiveVoxelCount();
   const Camera cam = test::SmallCamera();
