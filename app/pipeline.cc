@@ -249,8 +249,7 @@ struct Pipeline::State {
   // Written by one thread each, read after the joins.
   PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters,
       checkpoint_counters;
-  StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times,
-      checkpoint_times;
+  StageTimes loader_times, tracking_times, mapping_times, ba_times, refresh_times, checkpoint_times;
   std::vector<FrameRecord> records;            ///< mapping thread
   std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
   std::size_t landmarks = 0;                   ///< BA thread

@@ -138,7 +138,8 @@ TEST(TsdfGrid, CloneIsDeepAndMoveKeepsTheData) {
                                  &b = copy.impl().tsdf->transform();
   EXPECT_EQ(a.voxelSize(), b.voxelSize());
   EXPECT_EQ(*a.baseMap()->getAffineMap(), *b.baseMap()->getAffineMap());
-  for (const openvdb::Vec3d p : {openvdb::Vec3d(0.3, -1.7, 2.9), openvdb::Vec3d(12.01, 0.0, -5.5)}) {
+  for (const openvdb::Vec3d p :
+       {openvdb::Vec3d(0.3, -1.7, 2.9), openvdb::Vec3d(12.01, 0.0, -5.5)}) {
     EXPECT_EQ(a.worldToIndex(p), b.worldToIndex(p));
   }
   // Fusing more into the original leaves the clone untouched.
