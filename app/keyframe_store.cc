@@ -32,13 +32,18 @@ namespace {
 // 64-bit FNV-1a hash of every byte before it.
 //   image record (spill file and checkpoint img_<sequence>.bin):
 //     "DGKI" u32 version | i64 sequence | f64 depth quantum m | i32 depth rows, cols | i32 colour
-//     rows, cols | u64 n + n bytes depth PNG | u64 n + n bytes colour PNG | u64 hash
+//     rows, cols | u64 n + n bytes depth PNG | u64 n + n bytes colour PNG | u64 n + n bytes
+//     keyframe metadata (WriteMetadata: observations and features; n = 0 for other frames) |
+//     u64 hash
 //   checkpoint manifest store.bin:
-//     "DGKS" u32 version | u64 pose version | u64 count | count keyframe entries (WriteInfo) |
-//     u64 count | count fused-frame entries (WriteFusedInfo) | u64 hash
+//     "DGKS" u32 version | u64 pose version | u64 count | count keyframe entries (WriteInfo:
+//     poses, covariance, sequence) | u64 count | count fused-frame entries (WriteFusedInfo) |
+//     u64 hash
+// Version 3 moved the keyframes' observations and features from the manifest into their records,
+// so they spill with the images and count against the memory budget.
 constexpr char kRecordMagic[4] = {'D', 'G', 'K', 'I'};
 constexpr char kManifestMagic[4] = {'D', 'G', 'K', 'S'};
-constexpr std::uint32_t kFormatVersion = 2;
+constexpr std::uint32_t kFormatVersion = 3;
 constexpr double kBytesPerMb = 1024.0 * 1024.0;
 constexpr double kMaxDepthValue = 65535.0;  // uint16; 0 means invalid
 constexpr const char* kManifestFile = "store.bin";
@@ -87,7 +92,8 @@ cv::Mat QuantizeDepth(const cv::Mat& depth, double min_quantum_m, double* quantu
 }
 
 std::string EncodeRecord(std::size_t sequence, const KeyframeImages& images,
-                         const KeyframeStoreOptions& options, double* quantum_m) {
+                         const KeyframeStoreOptions& options, const std::string& metadata,
+                         double* quantum_m) {
   *quantum_m = 0.0;
   std::vector<uchar> depth_png, color_png;
   if (!images.depth.empty()) {
@@ -105,6 +111,7 @@ std::string EncodeRecord(std::size_t sequence, const KeyframeImages& images,
   w.Pod<std::int32_t>(images.color.cols);
   w.Bytes(depth_png.data(), depth_png.size());
   w.Bytes(color_png.data(), color_png.size());
+  w.Bytes(metadata.data(), metadata.size());
   return w.Finish();
 }
 
@@ -139,45 +146,61 @@ cv::Mat DecodePng(std::pair<const char*, std::size_t> png, int type, int rows, i
   return image;
 }
 
-/// Parses and decodes an image record; `file` names it in errors.
+/// The sections of a record (pointers into its bytes), header checked.
+struct RecordView {
+  double quantum_m = 0.0;
+  std::int32_t depth_rows = 0, depth_cols = 0, color_rows = 0, color_cols = 0;
+  std::pair<const char*, std::size_t> depth_png, color_png, metadata;
+};
+
+RecordView ParseRecord(Reader* r, std::size_t sequence) {
+  VerifyRecordHeader(r, sequence);
+  RecordView v;
+  v.quantum_m = r->Pod<double>();
+  v.depth_rows = r->Pod<std::int32_t>();
+  v.depth_cols = r->Pod<std::int32_t>();
+  v.color_rows = r->Pod<std::int32_t>();
+  v.color_cols = r->Pod<std::int32_t>();
+  v.depth_png = r->Bytes();
+  v.color_png = r->Bytes();
+  v.metadata = r->Bytes();
+  r->ExpectEnd();
+  return v;
+}
+
+/// Parses and decodes a record's images; `file` names it in errors.
 KeyframeImages DecodeRecord(const std::string& record, std::size_t sequence,
                             const std::string& file) {
   Reader r(record, file);
-  VerifyRecordHeader(&r, sequence);
-  const auto quantum_m = r.Pod<double>();
-  const auto depth_rows = r.Pod<std::int32_t>(), depth_cols = r.Pod<std::int32_t>();
-  const auto color_rows = r.Pod<std::int32_t>(), color_cols = r.Pod<std::int32_t>();
-  const auto depth_png = r.Bytes();
-  const auto color_png = r.Bytes();
-  r.ExpectEnd();
+  const RecordView v = ParseRecord(&r, sequence);
   KeyframeImages images;
-  const cv::Mat raw = DecodePng(depth_png, CV_16UC1, depth_rows, depth_cols, r, "depth");
+  const cv::Mat raw = DecodePng(v.depth_png, CV_16UC1, v.depth_rows, v.depth_cols, r, "depth");
   if (!raw.empty()) {
-    if (!(quantum_m > 0.0)) r.Fail("depth quantum is not positive");
+    if (!(v.quantum_m > 0.0)) r.Fail("depth quantum is not positive");
     images.depth.create(raw.size(), CV_32FC1);
     for (int row = 0; row < raw.rows; ++row) {
-      const std::uint16_t* v = raw.ptr<std::uint16_t>(row);
+      const std::uint16_t* z16 = raw.ptr<std::uint16_t>(row);
       float* z = images.depth.ptr<float>(row);
       for (int c = 0; c < raw.cols; ++c) {
-        z[c] = v[c] == 0 ? std::numeric_limits<float>::quiet_NaN()
-                         : static_cast<float>(v[c] * quantum_m);
+        z[c] = z16[c] == 0 ? std::numeric_limits<float>::quiet_NaN()
+                           : static_cast<float>(z16[c] * v.quantum_m);
       }
     }
   }
-  images.color = DecodePng(color_png, CV_8UC3, color_rows, color_cols, r, "colour");
+  images.color = DecodePng(v.color_png, CV_8UC3, v.color_rows, v.color_cols, r, "colour");
   return images;
 }
 
 /// Checks the record's header and hash without decoding the PNGs.
 void VerifyRecord(const std::string& record, std::size_t sequence, const std::string& file) {
   Reader r(record, file);
-  VerifyRecordHeader(&r, sequence);
+  ParseRecord(&r, sequence);
 }
 
-KeyframeInfo DeepCopy(const KeyframeInfo& info) {
-  KeyframeInfo copy = info;
-  copy.features.descriptors = info.features.descriptors.clone();
-  return copy;
+/// Bytes of a record's metadata section (the record is known to be valid).
+std::size_t MetadataBytes(const std::string& record, std::size_t sequence) {
+  Reader r(record, "record " + std::to_string(sequence));
+  return ParseRecord(&r, sequence).metadata.second;
 }
 
 void WriteInfo(const KeyframeInfo& info, Writer* w) {
@@ -190,8 +213,15 @@ void WriteInfo(const KeyframeInfo& info, Writer* w) {
   for (int i = 0; i < 36; ++i) w->Pod(info.covariance.data()[i]);
   w->Pod<std::uint8_t>(info.covariance_ok ? 1 : 0);
   w->Pod<std::uint64_t>(info.sequence);
-  w->Pod<std::uint64_t>(info.observations.size());
-  for (const auto& o : info.observations) {
+}
+
+// A keyframe's observations and features, the metadata section of its record.
+std::string EncodeMetadata(const std::vector<optimization::BaObservation>& observations,
+                           const tracking::KeyframeFeatures& f) {
+  Writer writer;
+  Writer* w = &writer;
+  w->Pod<std::uint64_t>(observations.size());
+  for (const auto& o : observations) {
     w->Pod<std::int64_t>(o.keyframe.value());
     w->Pod<std::int64_t>(o.landmark.value());
     w->Pod(o.u);
@@ -199,7 +229,6 @@ void WriteInfo(const KeyframeInfo& info, Writer* w) {
     w->Pod(o.u_right);
     w->Pod(o.sigma_px);
   }
-  const auto& f = info.features;
   w->Pod<std::uint64_t>(f.keypoints.size());
   for (const auto& k : f.keypoints) {
     w->Pod(k.pt.x);
@@ -221,6 +250,7 @@ void WriteInfo(const KeyframeInfo& info, Writer* w) {
   }
   w->Pod<std::uint64_t>(f.landmarks.size());
   for (const auto& l : f.landmarks) w->Pod<std::int64_t>(l.value());
+  return writer.Finish();
 }
 
 KeyframeInfo ReadInfo(Reader* r) {
@@ -234,6 +264,18 @@ KeyframeInfo ReadInfo(Reader* r) {
   for (int i = 0; i < 36; ++i) info.covariance.data()[i] = r->Pod<double>();
   info.covariance_ok = r->Pod<std::uint8_t>() != 0;
   info.sequence = r->Pod<std::uint64_t>();
+  return info;
+}
+
+// Fills info's observations and features from a record's metadata section; `file` names it.
+void DecodeMetadata(const std::string& record, const std::string& file, KeyframeInfo* out) {
+  Reader outer(record, file);
+  const RecordView v = ParseRecord(&outer, out->sequence);
+  if (v.metadata.second == 0) outer.Fail("keyframe record without observations and features");
+  const std::string bytes(v.metadata.first, v.metadata.second);
+  Reader reader(bytes, file);
+  Reader* r = &reader;
+  KeyframeInfo& info = *out;
   info.observations.resize(r->Count(48));
   for (auto& o : info.observations) {
     o.keyframe = KeyframeId(r->Pod<std::int64_t>());
@@ -275,7 +317,7 @@ KeyframeInfo ReadInfo(Reader* r) {
   }
   f.landmarks.resize(r->Count(8));
   for (auto& l : f.landmarks) l = LandmarkId(r->Pod<std::int64_t>());
-  return info;
+  r->ExpectEnd();
 }
 
 void WriteFusedInfo(const FusedFrameInfo& info, Writer* w) {
@@ -332,13 +374,16 @@ void KeyframeStoreOptions::Check() const {
 namespace {
 
 struct Entry {
-  KeyframeInfo info;  // images: items[info.sequence]; the image fields are filled on copy
+  // images, observations and features: the record of items[info.sequence]; info's observations
+  // and features stay empty, the image fields are filled on copy.
+  KeyframeInfo info;
 };
 
 struct ImageItem {
   FusedFrameInfo info;                        // info.spilled: images only in the spill file
   std::shared_ptr<const std::string> record;  // the image record; null when spilled
   bool spill_pending = false;                 // chosen for spilling, file being written
+  std::size_t metadata_bytes = 0;             // of the record: a keyframe's metadata section
 };
 
 struct SpillJob {
@@ -393,9 +438,10 @@ struct KeyframeStore::State {
     return items[sequence];
   }
 
-  // Under `mutex`: a deep copy with the image fields of its item.
+  // Under `mutex`: a copy with the image fields of its item, without observations and features
+  // (WithMetadata adds them).
   KeyframeInfo Describe(const Entry& e) const {
-    KeyframeInfo copy = DeepCopy(e.info);
+    KeyframeInfo copy = e.info;
     const FusedFrameInfo& image = items[e.info.sequence].info;
     copy.depth_quantum_m = image.depth_quantum_m;
     copy.image_bytes = image.image_bytes;
@@ -490,11 +536,22 @@ struct KeyframeStore::State {
     return record;
   }
 
+  // Without `mutex`: `info` with the observations and features of its record (read from the
+  // spill file when spilled).
+  KeyframeInfo WithMetadata(KeyframeInfo info) const {
+    std::string file;
+    const std::shared_ptr<const std::string> record = Record(info.sequence, &file);
+    DecodeMetadata(*record, file, &info);
+    return info;
+  }
+
   // Compresses `images` (outside the lock), appends the item under the next sequence number with
-  // the keyframe `entry` (null for a frame that is not a keyframe), then spills while over
-  // budget. The record holds its sequence number: when a concurrent Append took the number during
-  // the compression, it is compressed again under the new one. Throws as Add / AddFrame document.
-  std::size_t Append(ImageItem item, const KeyframeImages& images, Entry* entry) {
+  // the keyframe `entry` (null for a frame that is not a keyframe) and its `metadata` section,
+  // then spills while over budget. The record holds its sequence number: when a concurrent Append
+  // took the number during the compression, it is compressed again under the new one. Throws as Add
+  // / AddFrame document.
+  std::size_t Append(ImageItem item, const KeyframeImages& images, Entry* entry,
+                     const std::string& metadata = std::string()) {
     std::size_t sequence = 0;
     std::vector<SpillJob> jobs;
     for (;;) {
@@ -519,7 +576,8 @@ struct KeyframeStore::State {
         sequence = items.size();
       }
       item.record = std::make_shared<const std::string>(
-          EncodeRecord(sequence, images, options, &item.info.depth_quantum_m));
+          EncodeRecord(sequence, images, options, metadata, &item.info.depth_quantum_m));
+      item.metadata_bytes = metadata.size();
     }
     WriteSpills(jobs);
     return sequence;
@@ -582,15 +640,13 @@ void KeyframeStore::Add(Keyframe kf) {
   info.T_w_c_initial = kf.T_w_c;
   info.covariance = kf.covariance;
   info.covariance_ok = kf.covariance_ok;
-  info.observations = std::move(kf.observations);
-  info.features = std::move(kf.features);
-  info.features.descriptors = info.features.descriptors.clone();  // the caller may reuse its Mat
+  const std::string metadata = EncodeMetadata(kf.observations, kf.features);
   ImageItem item;
   item.info.frame = kf.frame;
   item.info.t_ns = kf.t_ns;
   item.info.reference = kf.id;
   item.info.is_keyframe = true;
-  state_->Append(std::move(item), kf.images, &entry);
+  state_->Append(std::move(item), kf.images, &entry, metadata);
 }
 
 std::size_t KeyframeStore::AddFrame(FrameId frame, TimeNs t_ns, KeyframeId reference,
@@ -623,15 +679,22 @@ std::vector<KeyframeId> KeyframeStore::Ids() const {
 }
 
 KeyframeInfo KeyframeStore::Info(KeyframeId id) const {
-  std::lock_guard<std::mutex> lock(state_->mutex);
-  return state_->Describe(state_->Find(id));
+  KeyframeInfo info;
+  {
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    info = state_->Describe(state_->Find(id));
+  }
+  return state_->WithMetadata(std::move(info));
 }
 
 std::vector<KeyframeInfo> KeyframeStore::AllInfo() const {
-  std::lock_guard<std::mutex> lock(state_->mutex);
   std::vector<KeyframeInfo> infos;
-  infos.reserve(state_->entries.size());
-  for (const auto& e : state_->entries) infos.push_back(state_->Describe(e));
+  {
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    infos.reserve(state_->entries.size());
+    for (const auto& e : state_->entries) infos.push_back(state_->Describe(e));
+  }
+  for (auto& info : infos) info = state_->WithMetadata(std::move(info));
   return infos;
 }
 
@@ -660,6 +723,11 @@ std::shared_ptr<const KeyframeImages> KeyframeStore::FusedImages(std::size_t seq
 Pose KeyframeStore::T_w_c(KeyframeId id) const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   return state_->Find(id).info.T_w_c;
+}
+
+Pose KeyframeStore::T_w_c_initial(KeyframeId id) const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->Find(id).info.T_w_c_initial;
 }
 
 std::uint64_t KeyframeStore::pose_version() const {
@@ -712,6 +780,11 @@ KeyframeStore::Stats KeyframeStore::stats() const {
   Stats s;
   s.keyframes = state_->entries.size();
   s.fused_frames = state_->items.size();
+  std::size_t metadata_bytes = 0;
+  for (const auto& item : state_->items) {
+    if (item.record) metadata_bytes += item.metadata_bytes;
+  }
+  s.metadata_mb = static_cast<double>(metadata_bytes) / kBytesPerMb;
   for (const auto& item : state_->items) {
     if (item.record) {
       ++s.in_memory;
@@ -736,7 +809,7 @@ KeyframeStore::Snapshot KeyframeStore::TakeSnapshot() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   snapshot.pose_version = state_->pose_version;
   snapshot.keyframes.reserve(state_->entries.size());
-  for (const auto& e : state_->entries) snapshot.keyframes.push_back(DeepCopy(e.info));
+  for (const auto& e : state_->entries) snapshot.keyframes.push_back(e.info);
   snapshot.fused.reserve(state_->items.size());
   snapshot.records.reserve(state_->items.size());
   snapshot.spill_files.reserve(state_->items.size());
@@ -841,6 +914,10 @@ KeyframeStore KeyframeStore::Load(const std::string& dir, const KeyframeStoreOpt
                                         std::to_string(item.info.image_bytes));
     }
     VerifyRecord(*record, i, record_file);
+    item.metadata_bytes = MetadataBytes(*record, i);
+    if (item.info.is_keyframe && item.metadata_bytes == 0) {
+      throw InputError(record_file, "keyframe record without observations and features");
+    }
     item.record = std::move(record);
     std::vector<SpillJob> jobs;
     {

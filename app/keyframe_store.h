@@ -15,10 +15,12 @@
 // never modified afterwards, so a caller never shares mutable state with the store or another
 // thread. Add copies what it keeps, so the caller may reuse its buffers.
 //
-// Memory: images are kept compressed (depth as a 16-bit PNG of round(z / quantum), colour as a
-// lossless PNG). When the compressed bytes in memory exceed `memory_budget_mb`, the oldest
-// fused frames' images are written to a spill file and freed; Images() reads them back. Only image
-// bytes count against the budget (poses, observations and features stay in memory). Spill files
+// Memory: each fused frame is one immutable record: its images compressed (depth as a 16-bit PNG
+// of round(z / quantum), colour as a lossless PNG) and, for a keyframe, its observations and
+// features. When the records in memory exceed `memory_budget_mb`, the oldest are written to a
+// spill file and freed; Images() and Info() read them back. Only poses, covariances and
+// bookkeeping (~0.5 kB per keyframe, ~0.2 kB per frame) stay in memory outside the budget, so a
+// long run's store is bounded by the budget (docs/benchmarks.md "11 laps"). Spill files
 // are a cache: they live in a folder of their own under spill_dir (one per store, so two stores
 // on the same spill_dir never collide) that the destructor removes. Save / Load are the
 // checkpoint for `--resume`.
@@ -42,8 +44,8 @@ namespace dg::pipeline {
 using optimization::Matrix6d;
 
 struct KeyframeStoreOptions {
-  /// Compressed images kept in memory, MB (2^20 bytes); beyond it the oldest keyframes' images
-  /// are spilled to spill_dir (0 = never spill).
+  /// Records (compressed images; keyframes' observations and features) kept in memory, MB (2^20
+  /// bytes); beyond it the oldest are spilled to spill_dir (0 = never spill).
   double memory_budget_mb = 1024;
   /// Folder for spill files; required when memory_budget_mb > 0, created if missing.
   std::string spill_dir;
@@ -86,8 +88,8 @@ struct FusedFrameInfo {
   bool is_keyframe = false;         ///< the images of keyframe `reference`
   Pose T_ref_c = Pose::Identity();  ///< camera-to-reference (odometry); identity for a keyframe
   double depth_quantum_m = 0.0;     ///< quantum of the stored depth, metres (0: no depth)
-  std::size_t image_bytes = 0;      ///< compressed size of the images, bytes
-  bool spilled = false;             ///< images are in a spill file, not in memory
+  std::size_t image_bytes = 0;      ///< size of its record (images, a keyframe's metadata), bytes
+  bool spilled = false;             ///< the record is in a spill file, not in memory
 };
 
 /// Everything the store knows about a keyframe except its images.
@@ -104,8 +106,8 @@ struct KeyframeInfo {
   tracking::KeyframeFeatures features;                    ///< deep copy (descriptors cloned)
   std::size_t sequence = 0;                               ///< its images' fused-frame sequence
   double depth_quantum_m = 0.0;  ///< quantum of the stored depth, metres (0: no depth)
-  std::size_t image_bytes = 0;   ///< compressed size of the images, bytes
-  bool spilled = false;          ///< images are in a spill file, not in memory
+  std::size_t image_bytes = 0;   ///< size of its record (images and metadata), bytes
+  bool spilled = false;          ///< the record is in a spill file, not in memory
 };
 
 class KeyframeStore {
@@ -143,9 +145,11 @@ class KeyframeStore {
   std::shared_ptr<const KeyframeImages> FusedImages(std::size_t sequence) const;
   /// Stored ids, increasing.
   std::vector<KeyframeId> Ids() const;
-  /// Throws std::out_of_range for an unknown id.
+  /// Observations and features are decoded from the keyframe's record (read from its spill file
+  /// when spilled). Throws std::out_of_range for an unknown id, InputError naming the spill file.
   KeyframeInfo Info(KeyframeId id) const;
-  /// Every keyframe by increasing id (one consistent snapshot).
+  /// Every keyframe by increasing id (poses: one consistent snapshot); reads every spilled
+  /// record: for a resume, not per frame.
   std::vector<KeyframeInfo> AllInfo() const;
   /// Decompressed images, decoded afresh on each call (a few ms for a VGA depth + colour pair);
   /// reads the spill file when spilled. Throws std::out_of_range for an unknown id, InputError
@@ -153,6 +157,8 @@ class KeyframeStore {
   std::shared_ptr<const KeyframeImages> Images(KeyframeId id) const;
   /// Current pose. Throws std::out_of_range for an unknown id.
   Pose T_w_c(KeyframeId id) const;
+  /// Pose as added. Throws std::out_of_range for an unknown id.
+  Pose T_w_c_initial(KeyframeId id) const;
 
   /// Number of SetPoses calls that changed poses; 0 until the first one.
   std::uint64_t pose_version() const;
@@ -172,8 +178,9 @@ class KeyframeStore {
     std::size_t fused_frames = 0;  ///< stored fused frames, keyframes included
     std::size_t in_memory = 0;     ///< fused frames whose compressed images are in memory
     std::size_t spilled = 0;       ///< fused frames whose images are in spill files
-    double memory_mb = 0.0;        ///< compressed image bytes in memory, MB (2^20 bytes)
-    double spilled_mb = 0.0;       ///< compressed image bytes in spill files, MB
+    double memory_mb = 0.0;        ///< record bytes in memory, MB (2^20 bytes)
+    double spilled_mb = 0.0;       ///< record bytes in spill files, MB
+    double metadata_mb = 0.0;      ///< of memory_mb: keyframes' observations and features, MB
     std::size_t spill_reads = 0;   ///< Images() calls served from a spill file
     std::size_t spill_writes = 0;  ///< spill files written
   };
@@ -192,11 +199,11 @@ class KeyframeStore {
   void Save(const std::string& dir, const std::string& previous_dir = "") const;
 
   /// What Save writes, in two steps so that the write can happen on another thread: TakeSnapshot
-  /// copies the state under the store's lock (keyframe infos deep-copied, image records shared,
-  /// never modified), WriteSnapshot writes it as Save does. Adds and pose updates after
-  /// TakeSnapshot are not in it. Save(dir, previous) == WriteSnapshot(TakeSnapshot(), dir,
-  /// previous). The spill files a snapshot names live as long as the store: write it before the
-  /// store is destroyed.
+  /// copies the state under the store's lock (keyframe infos without observations and features,
+  /// which are in the records; records shared, never modified), WriteSnapshot writes it as Save
+  /// does. Adds and pose updates after TakeSnapshot are not in it. Save(dir, previous) ==
+  /// WriteSnapshot(TakeSnapshot(), dir, previous). The spill files a snapshot names live as long as
+  /// the store: write it before the store is destroyed.
   struct Snapshot {
     std::uint64_t pose_version = 0;
     std::vector<KeyframeInfo> keyframes;

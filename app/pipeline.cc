@@ -245,6 +245,7 @@ struct Pipeline::State {
   std::atomic<std::size_t> frames_read{0}, frames_fused{0}, keyframes{0}, voxels{0};
   std::atomic<std::size_t> ba_runs{0}, refreshes{0}, frames_lost{0};
   std::atomic<bool> ba_running{false}, refresh_running{false};
+  std::atomic<double> primary_mb{0.0}, ba_state_mb{0.0}, loop_detector_mb{0.0};
 
   // Written by one thread each, read after the joins.
   PipelineCounters loader_counters, tracking_counters, mapping_counters, ba_counters,
@@ -690,6 +691,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         publish_store_size();
       }
       if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
+      if (c.frames_fused_primary % 100 == 0)
+        s.primary_mb = static_cast<double>(s.primary->MemoryBytes()) / (1024.0 * 1024.0);
     }
     s.checkpoint_jobs.Close();  // the checkpoint thread writes what it holds, then ends
     if (s.failed) return;
@@ -721,6 +724,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     c.frames_in_final_grid = frames_in_grid;
     c.keyframes_in_final_grid = keyframes_in_grid;
     s.voxels = s.primary->ActiveVoxelCount();
+    s.primary_mb = static_cast<double>(s.primary->MemoryBytes()) / (1024.0 * 1024.0);
   };
 
   // ---- BA: local BA per new keyframe, global every N keyframes and at the end.
@@ -962,6 +966,23 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.ba_running = false;
       ++c.ba_runs;
       ++s.ba_runs;
+      // Memory of this thread's state (estimate: unordered_map nodes and buckets, vectors),
+      // every 10th solve: it walks every landmark.
+      if (c.ba_runs % 10 == 1) {
+        std::size_t bytes =
+            (landmarks.size() + observers.size() + observations.size()) *
+                (sizeof(void*) + sizeof(std::int64_t)) +
+            landmarks.size() * sizeof(Eigen::Vector3d) +
+            (landmarks.bucket_count() + observers.bucket_count() + observations.bucket_count()) *
+                sizeof(void*);
+        for (const auto& [id, kfs] : observers)
+          bytes += sizeof(kfs) + kfs.capacity() * sizeof(std::int64_t);
+        for (const auto& [id, obs] : observations)
+          bytes += sizeof(obs) + obs.capacity() * sizeof(optimization::BaObservation);
+        s.ba_state_mb = static_cast<double>(bytes) / (1024.0 * 1024.0);
+        if (detector)
+          s.loop_detector_mb = static_cast<double>(detector->MemoryBytes()) / (1024.0 * 1024.0);
+      }
       if (do_global) {
         ++c.global_ba_runs;
         since_global = 0;
@@ -1173,7 +1194,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       for (const auto& [id, pose] : snapshot) {
         auto it = fused_with.find(id);
         if (it == fused_with.end()) {  // never refreshed: fused with its insertion pose
-          it = fused_with.emplace(id, s.store->Info(KeyframeId(id)).T_w_c_initial).first;
+          it = fused_with.emplace(id, s.store->T_w_c_initial(KeyframeId(id))).first;
         }
         const Pose& before = it->second;
         moved_m = std::max(moved_m, (pose.translation() - before.translation()).norm());
@@ -1353,7 +1374,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         const KeyframeStore::Stats store = s.store->stats();
         p.store_memory_mb = store.memory_mb;
         p.store_spilled_mb = store.spilled_mb;
+        p.store_metadata_mb = store.metadata_mb;
       }
+      p.primary_mb = s.primary_mb;
+      p.ba_state_mb = s.ba_state_mb;
+      p.loop_detector_mb = s.loop_detector_mb;
       progress(p);
       lock.lock();
       cv.wait_for(lock, std::chrono::duration<double>(progress_period_s),

@@ -222,6 +222,10 @@ struct PipelineProgress {
   std::size_t ba_runs = 0, refreshes = 0, frames_lost = 0;
   bool ba_running = false, refresh_running = false;
   double store_memory_mb = 0.0, store_spilled_mb = 0.0;  ///< keyframe store images, MB
+  /// What the long-lived state holds, MB (estimates from element sizes; docs/pipeline.md
+  /// "Memory"): the store's features and observations, the primary grid (OpenVDB memUsage, every
+  /// 100 fused frames), the BA thread's landmarks and observations, the loop detector.
+  double store_metadata_mb = 0.0, primary_mb = 0.0, ba_state_mb = 0.0, loop_detector_mb = 0.0;
 };
 
 class Pipeline {

@@ -269,11 +269,14 @@ int RunRun(const RunArgs& args) {
   constexpr auto kTimelinePeriod = std::chrono::seconds(5);
   nlohmann::json timeline = nlohmann::json::array();
   auto last_sample = start - kTimelinePeriod;
+  pipeline::PipelineProgress last_progress;  // its memory figures go in the last sample
   auto progress = [&](const pipeline::PipelineProgress& p) {
+    last_progress = p;
     const auto now = std::chrono::steady_clock::now();
     const double s = std::chrono::duration<double>(now - start).count();
     if (now - last_sample >= kTimelinePeriod) {
       last_sample = now;
+      const HeapUsage heap = CurrentHeapUsage();
       timeline.push_back({{"t_s", s},
                           {"frames_read", p.frames_read},
                           {"frames_fused", p.frames_fused},
@@ -282,6 +285,12 @@ int RunRun(const RunArgs& args) {
                           {"rss_mb", CurrentRssMb()},
                           {"store_memory_mb", p.store_memory_mb},
                           {"store_spilled_mb", p.store_spilled_mb},
+                          {"store_metadata_mb", p.store_metadata_mb},
+                          {"primary_mb", p.primary_mb},
+                          {"ba_state_mb", p.ba_state_mb},
+                          {"loop_detector_mb", p.loop_detector_mb},
+                          {"heap_in_use_mb", heap.in_use_mb},
+                          {"heap_free_mb", heap.free_mb},
                           {"refreshes", p.refreshes},
                           {"load_average_1min", LoadAverages()[0]}});
     }
@@ -298,8 +307,9 @@ int RunRun(const RunArgs& args) {
                    p.refreshes, state.c_str());
     } else if (now - last_log > std::chrono::seconds(10)) {
       last_log = now;
-      Log().info("run: {}/{} frames, {:.1f} frames/s, {} keyframes, {} BA, {} refreshes{}",
-                 p.frames_read, p.total, fps, p.keyframes, p.ba_runs, p.refreshes, state);
+      Log().info(
+          "run: {}/{} frames, {:.1f} frames/s, {} keyframes, {} BA, {} refreshes, RSS {:.0f} MB{}",
+          p.frames_read, p.total, fps, p.keyframes, p.ba_runs, p.refreshes, CurrentRssMb(), state);
     }
   };
   pipeline::PipelineResult result;
@@ -313,6 +323,7 @@ int RunRun(const RunArgs& args) {
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (tty) std::fprintf(stderr, "\n");
+  const HeapUsage end_heap = CurrentHeapUsage();
   timeline.push_back(
       {{"t_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()},
        {"frames_read", result.counters.frames_read},
@@ -322,6 +333,12 @@ int RunRun(const RunArgs& args) {
        {"rss_mb", CurrentRssMb()},
        {"store_memory_mb", result.keyframe_stats.memory_mb},
        {"store_spilled_mb", result.keyframe_stats.spilled_mb},
+       {"store_metadata_mb", result.keyframe_stats.metadata_mb},
+       {"primary_mb", static_cast<double>(result.grid->MemoryBytes()) / (1024.0 * 1024.0)},
+       {"ba_state_mb", last_progress.ba_state_mb},
+       {"loop_detector_mb", last_progress.loop_detector_mb},
+       {"heap_in_use_mb", end_heap.in_use_mb},
+       {"heap_free_mb", end_heap.free_mb},
        {"refreshes", result.counters.refreshes}});
 
   // Outputs, each written atomically (temporary file + rename).

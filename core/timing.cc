@@ -1,6 +1,9 @@
 #include "core/timing.h"
 
 #include <sys/resource.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <unistd.h>
 
 #include <algorithm>
@@ -49,6 +52,18 @@ double CurrentRssMb() {
   // MiB, like PeakRssMb (ru_maxrss is in KiB).
   return static_cast<double>(resident_pages) * static_cast<double>(sysconf(_SC_PAGESIZE)) /
          (1024.0 * 1024.0);
+}
+
+HeapUsage CurrentHeapUsage() {
+  HeapUsage h;
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+  const struct mallinfo2 m = mallinfo2();
+  constexpr double kMb = 1024.0 * 1024.0;
+  // uordblks: allocated from the arenas; hblkhd: allocated with mmap (large blocks).
+  h.in_use_mb = static_cast<double>(m.uordblks + m.hblkhd) / kMb;
+  h.free_mb = static_cast<double>(m.fordblks) / kMb;
+#endif
+  return h;
 }
 
 std::vector<double> LoadAverages() {

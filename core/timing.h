@@ -63,6 +63,14 @@ class ScopedTimer {
 double PeakRssMb();
 /// Resident set size of this process now, MB (/proc/self/statm; 0 where it cannot be read).
 double CurrentRssMb();
+/// The C heap (glibc malloc, mallinfo2): bytes the program holds, and free bytes malloc keeps
+/// mapped (fragmentation and cached free memory), MB. Where the RSS grows and `in_use_mb` does
+/// not, memory is the allocator's, not the program's. Zeros without glibc.
+struct HeapUsage {
+  double in_use_mb = 0.0;
+  double free_mb = 0.0;
+};
+HeapUsage CurrentHeapUsage();
 /// The machine's load averages over 1, 5 and 15 minutes (/proc/loadavg; zeros where it cannot be
 /// read): timings taken on a shared machine are read against them.
 std::vector<double> LoadAverages();

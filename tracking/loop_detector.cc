@@ -99,6 +99,20 @@ LoopDetector& LoopDetector::operator=(LoopDetector&&) noexcept = default;
 
 const PlaceDatabase& LoopDetector::database() const { return impl_->database; }
 
+std::size_t LoopDetector::MemoryBytes() const {
+  std::size_t bytes = impl_->database.MemoryBytes() +
+                      impl_->keyframes.capacity() * sizeof(StoredKeyframe) +
+                      impl_->index.size() * (2 * sizeof(void*) + sizeof(KeyframeId));
+  for (const StoredKeyframe& k : impl_->keyframes) {
+    bytes += k.descriptors.total() * k.descriptors.elemSize() +
+             k.points_c.capacity() * sizeof(Eigen::Vector3d) + k.keypoint.capacity() * sizeof(int) +
+             k.rows_by_node.bucket_count() * sizeof(void*);
+    for (const auto& [node, rows] : k.rows_by_node)
+      bytes += 2 * sizeof(void*) + sizeof(node) + sizeof(rows) + rows.capacity() * sizeof(int);
+  }
+  return bytes;
+}
+
 std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
                                                    const KeyframeFeatures& features) {
   assert((impl_->keyframes.empty() || impl_->keyframes.back().id < id) && "ids must increase");

@@ -106,6 +106,9 @@ class LoopDetector {
 
   const LoopDetectorStats& stats() const { return stats_; }
   const PlaceDatabase& database() const;
+  /// Bytes the detector holds for its keyframes, the database included (element sizes times
+  /// capacities; the vocabulary not included).
+  std::size_t MemoryBytes() const;
   const LoopDetectorOptions& options() const { return options_; }
 
  private:

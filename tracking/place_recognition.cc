@@ -419,6 +419,18 @@ void PlaceDatabase::Add(KeyframeId id, const BowVector& bow) {
   }
 }
 
+std::size_t PlaceDatabase::MemoryBytes() const {
+  using Entry = std::pair<std::uint32_t, double>;
+  std::size_t bytes = ids_.capacity() * sizeof(KeyframeId) + bows_.capacity() * sizeof(BowVector);
+  for (const BowVector& b : bows_) bytes += b.entries.capacity() * sizeof(Entry);
+  bytes += inverted_.capacity() * sizeof(inverted_[0]);
+  for (const auto& list : inverted_) bytes += list.capacity() * sizeof(list[0]);
+  // unordered_map: one node (next pointer, key, value) per entry and one pointer per bucket.
+  bytes += index_.size() * (sizeof(void*) + sizeof(KeyframeId) + sizeof(std::uint32_t)) +
+           index_.bucket_count() * sizeof(void*);
+  return bytes;
+}
+
 std::vector<PlaceMatch> PlaceDatabase::Query(const BowVector& bow, std::size_t max_results,
                                              KeyframeId newest) const {
   std::vector<double> score(ids_.size(), 0.0);

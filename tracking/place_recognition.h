@@ -115,6 +115,9 @@ class PlaceDatabase {
 
   std::size_t size() const { return ids_.size(); }
   const Vocabulary& vocabulary() const { return *vocabulary_; }
+  /// Bytes the database holds (vectors, inverted file, index; element sizes times capacities,
+  /// the vocabulary not included).
+  std::size_t MemoryBytes() const;
 
  private:
   std::shared_ptr<const Vocabulary> vocabulary_;

@@ -223,6 +223,8 @@ TEST(KeyframeStoreTest, SpillingKeepsMemoryUnderBudgetAndReadsBack) {
       spill_folder = entry.path().string();
     }
     EXPECT_TRUE(fs::exists(spill_folder + "/img_0.bin"));
+    const std::size_t reads_before = store.stats().spill_reads;  // Info(0) above read one
+    EXPECT_EQ(reads_before, 1u);
     for (int i = 0; i < n; ++i) {
       const KeyframeImages expected = MakeImages(i, 160, 120);
       const auto images = store.Images(KeyframeId(i));
@@ -231,7 +233,7 @@ TEST(KeyframeStoreTest, SpillingKeepsMemoryUnderBudgetAndReadsBack) {
       EXPECT_LE(cmp.max_error_m, 0.0005 + kFloatSlackM) << i;
       EXPECT_TRUE(SameColor(expected.color, images->color)) << i;
     }
-    EXPECT_EQ(store.stats().spill_reads, s.spilled);
+    EXPECT_EQ(store.stats().spill_reads, reads_before + s.spilled);
   }
   EXPECT_FALSE(fs::exists(spill_folder));  // the destructor removes the spill cache
 }
@@ -316,6 +318,83 @@ TEST(KeyframeStoreTest, InfoIsADeepCopy) {
   EXPECT_EQ(info.features.descriptors.at<uchar>(1, 31), 7);
   info.features.descriptors.setTo(3);  // a reader scribbles on its copy
   EXPECT_EQ(store.Info(KeyframeId(0)).features.descriptors.at<uchar>(0, 0), 7);
+}
+
+// A keyframe's observations and features live in its record: they count against the budget,
+// spill with the images and come back bit-exact, so a long run's store stays within the budget
+// however many keyframes it holds (docs/benchmarks.md "11 laps").
+TEST(KeyframeStoreTest, ObservationsAndFeaturesSpillWithTheImages) {
+  test::TempDir dir;
+  KeyframeStoreOptions options;
+  options.memory_budget_mb = 0.5;
+  options.spill_dir = dir / "spill";
+  KeyframeStore store(options);
+  const int n = 40, features = 1500;  // ~150 kB of metadata and ~12 kB of images per keyframe
+  auto make = [&](int i) {
+    Keyframe kf = MakeKeyframe(i, 64, 48);
+    cv::RNG rng(i);
+    for (int j = 0; j < features; ++j) {
+      kf.features.keypoints.emplace_back(
+          cv::Point2f(rng.uniform(0.f, 64.f), rng.uniform(0.f, 48.f)), 31.0f,
+          rng.uniform(0.f, 360.f), rng.uniform(0.f, 1.f), j % 4, -1);
+      kf.features.points_c.emplace_back(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0),
+                                        j % 7 == 0 ? NAN : rng.uniform(1.0, 20.0));
+      kf.features.landmarks.push_back(j % 3 == 0 ? LandmarkId() : LandmarkId(1000 * i + j));
+      if (j % 2 == 0) {
+        optimization::BaObservation o;
+        o.landmark = LandmarkId(1000 * i + j + 1);
+        o.u = rng.uniform(0.0, 64.0);
+        o.v = rng.uniform(0.0, 48.0);
+        o.u_right = j % 4 == 0 ? NAN : o.u - rng.uniform(0.0, 10.0);
+        o.sigma_px = 1.0 + 0.2 * (j % 4);
+        kf.observations.push_back(o);
+      }
+    }
+    kf.features.descriptors.create(features, 32, CV_8UC1);
+    rng.fill(kf.features.descriptors, cv::RNG::UNIFORM, 0, 256);
+    return kf;
+  };
+  double largest_mb = 0.0;
+  for (int i = 0; i < n; ++i) {
+    store.Add(make(i));
+    const KeyframeStore::Stats s = store.stats();
+    largest_mb = std::max(largest_mb, store.Info(KeyframeId(i)).image_bytes / (1024.0 * 1024.0));
+    EXPECT_LE(s.memory_mb, options.memory_budget_mb + largest_mb) << i;
+    EXPECT_GT(s.metadata_mb, 0.0) << i;
+    EXPECT_LT(s.metadata_mb, s.memory_mb) << i;
+  }
+  const KeyframeStore::Stats s = store.stats();
+  // 40 keyframes of ~0.16 MB each: ~6.4 MB added, the budget 0.5 MB.
+  EXPECT_GT(s.spilled_mb, 4.0);
+  EXPECT_GE(s.spilled, 30u);
+  EXPECT_LE(s.memory_mb, options.memory_budget_mb);
+  for (int i : {0, 7, n - 1}) {
+    const Keyframe expected = make(i);
+    const KeyframeInfo info = store.Info(KeyframeId(i));
+    EXPECT_EQ(info.spilled, i != n - 1) << i;
+    ASSERT_EQ(info.observations.size(), expected.observations.size()) << i;
+    for (std::size_t k = 0; k < info.observations.size(); ++k) {
+      const auto &a = info.observations[k], &b = expected.observations[k];
+      EXPECT_EQ(a.keyframe, KeyframeId(i));
+      EXPECT_EQ(a.landmark, b.landmark);
+      EXPECT_EQ(a.u, b.u);
+      EXPECT_EQ(a.v, b.v);
+      EXPECT_EQ(std::isnan(a.u_right), std::isnan(b.u_right));
+      if (!std::isnan(b.u_right)) {
+        EXPECT_EQ(a.u_right, b.u_right);
+      }
+      EXPECT_EQ(a.sigma_px, b.sigma_px);
+    }
+    ASSERT_EQ(info.features.size(), expected.features.size()) << i;
+    for (std::size_t k = 0; k < info.features.size(); ++k) {
+      EXPECT_EQ(info.features.keypoints[k].pt, expected.features.keypoints[k].pt);
+      EXPECT_EQ(info.features.keypoints[k].octave, expected.features.keypoints[k].octave);
+      EXPECT_EQ(info.features.landmarks[k], expected.features.landmarks[k]);
+      const Eigen::Vector3d &p = info.features.points_c[k], &q = expected.features.points_c[k];
+      EXPECT_TRUE(p.allFinite() ? p == q : !q.allFinite()) << k;
+    }
+    EXPECT_EQ(cv::norm(info.features.descriptors, expected.features.descriptors, cv::NORM_L1), 0.0);
+  }
 }
 
 // One thread adds keyframes (with spilling) while one reads images and another reads and writes

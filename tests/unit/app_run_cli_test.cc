@@ -87,6 +87,12 @@ TEST_F(RunCli, SyntheticRoomWithSuppliedPosesEndToEnd) {
   EXPECT_EQ(last["voxels"], r["voxels"]);
   EXPECT_GT(last["rss_mb"].get<double>(), 10.0);
   EXPECT_LE(last["rss_mb"].get<double>(), r["peak_rss_mb"].get<double>() + 1.0);
+  // Where the memory is: the primary grid's own figure, below the resident set.
+  EXPECT_GT(last["primary_mb"].get<double>(), 0.1);
+  EXPECT_LT(last["primary_mb"].get<double>(), last["rss_mb"].get<double>());
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  EXPECT_GT(last["heap_in_use_mb"].get<double>(), last["primary_mb"].get<double>());
+#endif
   ASSERT_EQ(r["timing_drift"]["integrate"]["tenths_mean_ms"].size(), 10u);
   double tenths_sum_ms = 0.0;
   for (const auto& m : r["timing_drift"]["integrate"]["tenths_mean_ms"]) {

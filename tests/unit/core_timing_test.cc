@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <memory>
+#include <vector>
+
 #include "core/timing.h"
 
 namespace dg {
@@ -53,6 +56,22 @@ TEST(Rss, CurrentRssSeesMemoryThatIsTouched) {
   EXPECT_GE(PeakRssMb() + 1.0, during);
   volatile char sink = block[4096];
   (void)sink;
+}
+
+TEST(Heap, InUseFollowsAnAllocationAndItsRelease) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "the sanitizers replace malloc: mallinfo2 does not see their heap";
+#endif
+  const HeapUsage before = CurrentHeapUsage();
+  ASSERT_GT(before.in_use_mb, 0.0);
+  auto block = std::make_unique<char[]>(64u << 20);  // 64 MiB: malloc maps it, untouched
+  block[0] = 1;
+  const HeapUsage during = CurrentHeapUsage();
+  EXPECT_NEAR(during.in_use_mb - before.in_use_mb, 64.0, 1.0);
+  block.reset();
+  const HeapUsage after = CurrentHeapUsage();
+  EXPECT_NEAR(after.in_use_mb, before.in_use_mb, 1.0);
+  EXPECT_GE(after.free_mb, 0.0);
 }
 
 }  // namespace
