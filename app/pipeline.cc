@@ -55,6 +55,9 @@ void LoopOptions::Check() const {
   if (!(min_translation_sigma_m > 0.0) || !(min_rotation_sigma_rad > 0.0)) {
     throw InputError(ErrorContext{"", 0, "loop.min_translation_sigma_m"}, "sigmas must be > 0");
   }
+  if (ba_window_margin_keyframes < 0) {
+    throw InputError(ErrorContext{"", 0, "loop.ba_window_margin_keyframes"}, "must be >= 0");
+  }
   detector.Check();
   pose_graph.Check();
 }
@@ -744,7 +747,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     std::size_t since_global = 0;
     PipelineCounters& c = s.ba_counters;
     std::optional<tracking::LoopDetector> detector;
-    if (o.loop.enabled) detector.emplace(o.loop.detector, s.vocabulary, camera);
+    if (o.loop.enabled) {
+      detector.emplace(o.loop.detector, s.vocabulary, camera);
+      // Candidates' features come from the store (spilled with the images), so the detector's
+      // memory is its bag-of-words database only.
+      detector->SetFeatureSource([&s](KeyframeId id) { return s.store->Info(id).features; });
+    }
     tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
     const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
     if (s.resumed_ba) {
@@ -919,7 +927,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                  : (o.ba.global_every_keyframes > 0 &&
                     since_global >= static_cast<std::size_t>(o.ba.global_every_keyframes)));
       if (final && !do_global) break;
-      const int window = do_global ? 0 : o.ba.local.local_window_keyframes;
+      int window = do_global ? 0 : o.ba.local.local_window_keyframes;
 
       // The problem: the window's keyframes, the landmarks they observe, and every other
       // keyframe observing those (fixed by the adjuster, outside the window). Observations of a
@@ -932,6 +940,17 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         for (const auto& ob : obs) observers[ob.landmark.value()].push_back(id.value());
       }
       if (poses.size() < 2) continue;
+      if (loop && !final && o.loop.ba_window_margin_keyframes > 0) {
+        // The BA after a loop frees the keyframes from the margin before the match to the newest
+        // (one lap on a revisited area), older ones observing their landmarks held fixed: its
+        // cost is bounded by the lap, not the run (LoopOptions::ba_window_margin_keyframes).
+        const auto match = std::lower_bound(
+            poses.begin(), poses.end(), loop->match,
+            [](const std::pair<KeyframeId, Pose>& p, KeyframeId id) { return p.first < id; });
+        const auto from = static_cast<std::size_t>(std::max<std::ptrdiff_t>(
+            0, (match - poses.begin()) - o.loop.ba_window_margin_keyframes));
+        window = from > 0 ? static_cast<int>(poses.size() - from) : 0;
+      }
       const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
                                          ? poses.size() - static_cast<std::size_t>(window)
                                          : 0;
@@ -960,8 +979,14 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       s.ba_running = true;
       const auto t0 = Clock::now();
-      const optimization::BaResult result =
-          (do_global ? global : local).Solve(&problem, final ? nullptr : &s.ba_abort);
+      optimization::BaResult result;
+      if (do_global && window > 0) {
+        optimization::BaOptions lap = o.ba.global;
+        lap.local_window_keyframes = window;
+        result = optimization::BundleAdjuster(lap).Solve(&problem, &s.ba_abort);
+      } else {
+        result = (do_global ? global : local).Solve(&problem, final ? nullptr : &s.ba_abort);
+      }
       s.ba_times.Add(do_global ? "ba_global" : "ba", MsSince(t0));
       s.ba_running = false;
       ++c.ba_runs;

@@ -96,6 +96,12 @@ struct LoopOptions {
   double min_translation_sigma_m = 0.005;
   double min_rotation_sigma_rad = 5e-5;
   optimization::PoseGraphOptions pose_graph;
+  /// The BA after a loop: 0 = over every keyframe (a global BA); N > 0 = the keyframes from N
+  /// before the loop's match keyframe to the newest are free, older ones observing their
+  /// landmarks fixed. On a long run over a revisited area that is one lap, so its time and memory
+  /// stop growing with the run (docs/benchmarks.md "11 laps"); on a single loop the match is near
+  /// the start and it is the global BA. The final BA (ba.global_at_end) is always global.
+  int ba_window_margin_keyframes = 0;
   void Check() const;
 };
 

@@ -89,6 +89,8 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"loop.min_score_ratio", T::kDouble, "0.3",
        "a candidate needs this share of the best neighbour's BoW score"},
       {"loop.min_inliers", T::kInt, "30", "verified loops need this many RANSAC inliers"},
+      {"loop.ba_window_margin_keyframes", T::kInt, "0",
+       "BA after a loop: 0 = every keyframe; N = from N before the match keyframe to the newest"},
       {"loop.translation_sigma_per_m", T::kDouble, "0.01",
        "pose graph: translation sigma of a sequential edge per metre between its keyframes"},
       {"loop.rotation_sigma_rad_per_m", T::kDouble, "5e-05",
@@ -204,6 +206,7 @@ int RunRun(const RunArgs& args) {
   o.loop.detector.temporal_window_keyframes = config.GetInt("loop.temporal_window_keyframes");
   o.loop.detector.min_score_ratio = config.GetDouble("loop.min_score_ratio");
   o.loop.detector.min_inliers = config.GetInt("loop.min_inliers");
+  o.loop.ba_window_margin_keyframes = config.GetInt("loop.ba_window_margin_keyframes");
   o.loop.translation_sigma_per_m = config.GetDouble("loop.translation_sigma_per_m");
   o.loop.rotation_sigma_rad_per_m = config.GetDouble("loop.rotation_sigma_rad_per_m");
   o.refresh.enabled = config.GetBool("refresh.enabled");

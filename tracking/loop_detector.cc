@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <unordered_map>
 
 #include "core/error.h"
@@ -78,8 +79,13 @@ struct LoopDetector::Impl {
   explicit Impl(std::shared_ptr<const Vocabulary> v) : vocabulary(v), database(std::move(v)) {}
   std::shared_ptr<const Vocabulary> vocabulary;
   PlaceDatabase database;
-  std::vector<StoredKeyframe> keyframes;  // in the order processed (increasing ids)
-  std::unordered_map<KeyframeId, std::size_t> index;
+  std::vector<KeyframeId> ids;  // in the order processed (increasing)
+  // Verification data: of every keyframe processed, or (with a feature source) of the
+  // `cache_keyframes` fetched last, oldest first in `cache_order`.
+  std::unordered_map<KeyframeId, StoredKeyframe> stored;
+  LoopDetector::FeatureSource source;
+  std::size_t cache_keyframes = 0;
+  std::vector<KeyframeId> cache_order;
 };
 
 LoopDetector::LoopDetector(const LoopDetectorOptions& options,
@@ -99,11 +105,19 @@ LoopDetector& LoopDetector::operator=(LoopDetector&&) noexcept = default;
 
 const PlaceDatabase& LoopDetector::database() const { return impl_->database; }
 
+void LoopDetector::SetFeatureSource(FeatureSource source, std::size_t cache_keyframes) {
+  if (!impl_->ids.empty())
+    throw std::logic_error("LoopDetector::SetFeatureSource: call it before the first Process");
+  impl_->source = std::move(source);
+  impl_->cache_keyframes = cache_keyframes;
+}
+
 std::size_t LoopDetector::MemoryBytes() const {
-  std::size_t bytes = impl_->database.MemoryBytes() +
-                      impl_->keyframes.capacity() * sizeof(StoredKeyframe) +
-                      impl_->index.size() * (2 * sizeof(void*) + sizeof(KeyframeId));
-  for (const StoredKeyframe& k : impl_->keyframes) {
+  std::size_t bytes = impl_->database.MemoryBytes() + impl_->ids.capacity() * sizeof(KeyframeId) +
+                      impl_->stored.bucket_count() * sizeof(void*) +
+                      impl_->cache_order.capacity() * sizeof(KeyframeId);
+  for (const auto& [id, k] : impl_->stored) {
+    bytes += 2 * sizeof(void*) + sizeof(k);
     bytes += k.descriptors.total() * k.descriptors.elemSize() +
              k.points_c.capacity() * sizeof(Eigen::Vector3d) + k.keypoint.capacity() * sizeof(int) +
              k.rows_by_node.bucket_count() * sizeof(void*);
@@ -115,7 +129,7 @@ std::size_t LoopDetector::MemoryBytes() const {
 
 std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
                                                    const KeyframeFeatures& features) {
-  assert((impl_->keyframes.empty() || impl_->keyframes.back().id < id) && "ids must increase");
+  assert((impl_->ids.empty() || impl_->ids.back() < id) && "ids must increase");
   const auto start = std::chrono::steady_clock::now();
   const double cpu_start = ThreadCpuMs();
   ++stats_.queries;
@@ -124,11 +138,11 @@ std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
   // Reference score: the best of the query's recent neighbours (DBoW2 normalises by the score of
   // the previous image, ORB-SLAM by the covisible keyframes').
   double reference = 0.0;
-  const std::size_t n = impl_->keyframes.size();
+  const std::size_t n = impl_->ids.size();
   for (std::size_t i = 0; i < static_cast<std::size_t>(options_.neighbour_keyframes) && i < n;
        ++i) {
-    const BowVector* b = impl_->database.Find(impl_->keyframes[n - 1 - i].id);
-    if (b != nullptr) reference = std::max(reference, BowScore(bow, *b));
+    const std::optional<BowVector> b = impl_->database.Find(impl_->ids[n - 1 - i]);
+    if (b) reference = std::max(reference, BowScore(bow, *b));
   }
   const double threshold = std::max(options_.min_score, options_.min_score_ratio * reference);
 
@@ -148,8 +162,9 @@ std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
   if (!any) ++stats_.no_candidate;
 
   impl_->database.Add(id, bow);
-  impl_->index[id] = impl_->keyframes.size();
-  impl_->keyframes.push_back(Store(id, features, *impl_->vocabulary, options_.match_node_level));
+  impl_->ids.push_back(id);
+  if (!impl_->source)
+    impl_->stored.emplace(id, Store(id, features, *impl_->vocabulary, options_.match_node_level));
   stats_.query_ms_total +=
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   stats_.query_cpu_ms_total += ThreadCpuMs() - cpu_start;
@@ -159,10 +174,22 @@ std::optional<LoopCandidate> LoopDetector::Process(KeyframeId id,
 std::optional<LoopCandidate> LoopDetector::Verify(KeyframeId query,
                                                   const KeyframeFeatures& features,
                                                   KeyframeId match, double score) {
-  const auto it = impl_->index.find(match);
-  if (it == impl_->index.end()) return std::nullopt;
+  if (!impl_->database.Contains(match)) return std::nullopt;  // not processed
+  auto it = impl_->stored.find(match);
+  if (it == impl_->stored.end()) {
+    if (!impl_->source) return std::nullopt;
+    if (impl_->cache_order.size() >= std::max<std::size_t>(impl_->cache_keyframes, 1)) {
+      impl_->stored.erase(impl_->cache_order.front());
+      impl_->cache_order.erase(impl_->cache_order.begin());
+    }
+    it = impl_->stored
+             .emplace(match, Store(match, impl_->source(match), *impl_->vocabulary,
+                                   options_.match_node_level))
+             .first;
+    impl_->cache_order.push_back(match);
+  }
   ++stats_.candidates;
-  const StoredKeyframe& m = impl_->keyframes[it->second];
+  const StoredKeyframe& m = it->second;
   struct CpuTimer {
     double* total;
     double start = ThreadCpuMs();

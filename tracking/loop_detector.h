@@ -8,6 +8,7 @@
 // the Ceres motion-only refinement of tracking/pose_estimation.h give the relative pose and its
 // inliers. Synchronous, no threads; the caller owns the pose graph (optimization/pose_graph.h).
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -103,6 +104,15 @@ class LoopDetector {
   /// rejection counted when it fails. Exposed for tests and for the caller's own candidates.
   std::optional<LoopCandidate> Verify(KeyframeId query, const KeyframeFeatures& features,
                                       KeyframeId match, double score);
+
+  /// Where Verify reads an earlier keyframe's features (e.g. a keyframe store). Once set, the
+  /// detector keeps only its bag-of-words database and the verification data of the last
+  /// `cache_keyframes` keyframes it fetched, not every keyframe's features: its memory on a long
+  /// run is the database's (docs/benchmarks.md "11 laps"). The source may throw; the exception
+  /// passes through Process / Verify. Without a source (the default) every keyframe's data is kept.
+  /// Call it before the first Process (std::logic_error otherwise).
+  using FeatureSource = std::function<KeyframeFeatures(KeyframeId)>;
+  void SetFeatureSource(FeatureSource source, std::size_t cache_keyframes = 16);
 
   const LoopDetectorStats& stats() const { return stats_; }
   const PlaceDatabase& database() const;

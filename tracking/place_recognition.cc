@@ -413,16 +413,17 @@ void PlaceDatabase::Add(KeyframeId id, const BowVector& bow) {
   const auto entry = static_cast<std::uint32_t>(ids_.size());
   index_[id] = entry;
   ids_.push_back(id);
-  bows_.push_back(bow);
+  std::vector<Weight>& stored = bows_.emplace_back();
+  stored.reserve(bow.entries.size());
   for (const auto& [word, weight] : bow.entries) {
-    if (word < inverted_.size()) inverted_[word].emplace_back(entry, weight);
+    stored.push_back({word, static_cast<float>(weight)});
+    if (word < inverted_.size()) inverted_[word].push_back({entry, static_cast<float>(weight)});
   }
 }
 
 std::size_t PlaceDatabase::MemoryBytes() const {
-  using Entry = std::pair<std::uint32_t, double>;
-  std::size_t bytes = ids_.capacity() * sizeof(KeyframeId) + bows_.capacity() * sizeof(BowVector);
-  for (const BowVector& b : bows_) bytes += b.entries.capacity() * sizeof(Entry);
+  std::size_t bytes = ids_.capacity() * sizeof(KeyframeId) + bows_.capacity() * sizeof(bows_[0]);
+  for (const auto& b : bows_) bytes += b.capacity() * sizeof(Weight);
   bytes += inverted_.capacity() * sizeof(inverted_[0]);
   for (const auto& list : inverted_) bytes += list.capacity() * sizeof(list[0]);
   // unordered_map: one node (next pointer, key, value) per entry and one pointer per bucket.
@@ -437,9 +438,9 @@ std::vector<PlaceMatch> PlaceDatabase::Query(const BowVector& bow, std::size_t m
   std::vector<char> touched(ids_.size(), 0);
   for (const auto& [word, weight] : bow.entries) {
     if (word >= inverted_.size()) continue;
-    for (const auto& [entry, w] : inverted_[word]) {
-      score[entry] += std::min(weight, w);  // BowScore, accumulated word by word
-      touched[entry] = 1;
+    for (const Weight& w : inverted_[word]) {
+      score[w.key] += std::min(weight, static_cast<double>(w.weight));  // BowScore, word by word
+      touched[w.key] = 1;
     }
   }
   std::vector<PlaceMatch> out;
@@ -460,9 +461,13 @@ std::vector<PlaceMatch> PlaceDatabase::Query(const BowVector& bow, std::size_t m
   return out;
 }
 
-const BowVector* PlaceDatabase::Find(KeyframeId id) const {
+std::optional<BowVector> PlaceDatabase::Find(KeyframeId id) const {
   const auto it = index_.find(id);
-  return it == index_.end() ? nullptr : &bows_[it->second];
+  if (it == index_.end()) return std::nullopt;
+  BowVector bow;
+  bow.entries.reserve(bows_[it->second].size());
+  for (const Weight& w : bows_[it->second]) bow.entries.emplace_back(w.key, w.weight);
+  return bow;
 }
 
 }  // namespace dg::tracking

@@ -12,6 +12,7 @@
 #include <limits>
 #include <memory>
 #include <opencv2/core/mat.hpp>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -110,8 +111,9 @@ class PlaceDatabase {
   std::vector<PlaceMatch> Query(
       const BowVector& bow, std::size_t max_results,
       KeyframeId newest = KeyframeId(std::numeric_limits<std::int64_t>::max())) const;
-  /// The stored vector of `id`, or nullptr.
-  const BowVector* Find(KeyframeId id) const;
+  /// The stored vector of `id` (its weights as stored: float precision), or nullopt.
+  std::optional<BowVector> Find(KeyframeId id) const;
+  bool Contains(KeyframeId id) const { return index_.count(id) != 0; }
 
   std::size_t size() const { return ids_.size(); }
   const Vocabulary& vocabulary() const { return *vocabulary_; }
@@ -120,12 +122,16 @@ class PlaceDatabase {
   std::size_t MemoryBytes() const;
 
  private:
+  /// 8 bytes a word instead of BowVector's 16: a long run's database holds millions.
+  struct Weight {
+    std::uint32_t key = 0;  ///< a word (bows_) or an entry index into ids_ (inverted_)
+    float weight = 0.0f;
+  };
   std::shared_ptr<const Vocabulary> vocabulary_;
   std::vector<KeyframeId> ids_;
-  std::vector<BowVector> bows_;
+  std::vector<std::vector<Weight>> bows_;  ///< per entry, by word
   std::unordered_map<KeyframeId, std::uint32_t> index_;
-  /// per word: (entry index into ids_, weight)
-  std::vector<std::vector<std::pair<std::uint32_t, double>>> inverted_;
+  std::vector<std::vector<Weight>> inverted_;  ///< per word: the entries containing it
 };
 
 }  // namespace dg::tracking

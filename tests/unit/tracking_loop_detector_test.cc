@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <stdexcept>
 #include <string>
 
 #include "io/dataset_reader.h"
@@ -33,6 +34,11 @@ struct LoopRun {
   LoopDetectorStats stats;
   std::vector<int> processed;
   double render_s = 0.0;
+  // The same keyframes through a detector that reads candidates' features from a source.
+  std::map<int, std::optional<LoopCandidate>> loops_sourced;
+  std::size_t memory_bytes = 0, memory_bytes_sourced = 0, database_bytes = 0;
+  int source_calls = 0;
+  long candidates_sourced = 0;
 };
 
 // Keyframes per segment: 10 (about 15-20 s on the loaded machine), or 40 with DG_LOOP_TEST_FULL=1
@@ -63,15 +69,30 @@ const LoopRun& LoopRunResult() {
     LoopDetectorOptions o;
     o.temporal_window_keyframes = 30;  // ids are frame indices: 88 m
     LoopDetector detector(o, vocabulary, street.Pinhole());
+    LoopDetector sourced(o, vocabulary, street.Pinhole());
+    std::map<int, KeyframeFeatures> features;
+    sourced.SetFeatureSource(
+        [&](KeyframeId id) {
+          ++r.source_calls;
+          return features.at(static_cast<int>(id.value()));
+        },
+        4);
     for (int i : KeyframeFrames()) {
       const auto t0 = std::chrono::steady_clock::now();
       const KeyframeFeatures kf = street.Keyframe(r.path[static_cast<std::size_t>(i)].T_w_c,
                                                   static_cast<std::uint64_t>(i) + 1);
       r.render_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       r.loops[i] = detector.Process(KeyframeId(i), kf);
+      r.loops_sourced[i] = sourced.Process(KeyframeId(i), kf);
+      features[i] = kf;
       r.processed.push_back(i);
     }
     r.stats = detector.stats();
+    r.memory_bytes = detector.MemoryBytes();
+    r.memory_bytes_sourced = sourced.MemoryBytes();
+    r.database_bytes = sourced.database().MemoryBytes();
+    r.candidates_sourced = sourced.stats().candidates;
+    EXPECT_THROW(sourced.SetFeatureSource({}), std::logic_error);
     return r;
   }();
   return run;
@@ -112,6 +133,37 @@ TEST(LoopDetector, EveryAcceptedLoopIsARevisitAndNoneOnTheOpenStretch) {
             r.stats.rejected_matches + r.stats.rejected_ransac + r.stats.rejected_inliers);
   EXPECT_EQ(r.stats.candidates, r.stats.accepted + r.stats.rejected);
   EXPECT_EQ(r.stats.queries, static_cast<long>(r.processed.size()));
+}
+
+// Reading candidates' features from a source (the keyframe store in `dualgrid run`) finds the
+// same loops with the same poses, fetches only candidates, and keeps only the database.
+TEST(LoopDetector, AFeatureSourceGivesTheSameLoopsWithoutKeepingTheFeatures) {
+  const LoopRun& r = LoopRunResult();
+  ASSERT_EQ(r.loops_sourced.size(), r.loops.size());
+  int loops = 0;
+  for (const auto& [frame, loop] : r.loops) {
+    const auto& other = r.loops_sourced.at(frame);
+    ASSERT_EQ(loop.has_value(), other.has_value()) << frame;
+    if (!loop) continue;
+    ++loops;
+    EXPECT_EQ(loop->match, other->match) << frame;
+    EXPECT_EQ(loop->inliers, other->inliers) << frame;
+    EXPECT_EQ(loop->matches, other->matches) << frame;
+    EXPECT_TRUE(loop->T_match_query.isApprox(other->T_match_query, 1e-12)) << frame;
+  }
+  EXPECT_GT(loops, 0);
+  EXPECT_EQ(r.candidates_sourced, r.stats.candidates);
+  EXPECT_GE(r.source_calls, 1);
+  EXPECT_LE(r.source_calls, r.stats.candidates);  // one fetch per candidate at most
+  // Beyond the database, the default keeps every keyframe's verification data, the sourced one
+  // that of at most 4 (the cache).
+  std::printf("loop detector memory: %zu bytes, with a feature source %zu bytes (database %zu)\n",
+              r.memory_bytes, r.memory_bytes_sourced, r.database_bytes);
+  const double per_keyframe = static_cast<double>(r.memory_bytes - r.database_bytes) /
+                              static_cast<double>(r.processed.size());
+  EXPECT_GT(per_keyframe, 10e3);  // ~1000 stored points of 60 bytes
+  EXPECT_LE(static_cast<double>(r.memory_bytes_sourced - r.database_bytes),
+            4.5 * per_keyframe + 1024.0);
 }
 
 TEST(LoopDetector, RevisitKeyframesAreDetected) {
