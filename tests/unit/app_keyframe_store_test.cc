@@ -320,6 +320,43 @@ TEST(KeyframeStoreTest, InfoIsADeepCopy) {
   EXPECT_EQ(store.Info(KeyframeId(0)).features.descriptors.at<uchar>(0, 0), 7);
 }
 
+// Observations and features equal to the bit (NaN where NaN).
+void ExpectSameMetadata(const std::vector<optimization::BaObservation>& x_observations,
+                        const tracking::KeyframeFeatures& x_features,
+                        const std::vector<optimization::BaObservation>& y_observations,
+                        const tracking::KeyframeFeatures& y_features) {
+  ASSERT_EQ(x_observations.size(), y_observations.size());
+  for (std::size_t j = 0; j < x_observations.size(); ++j) {
+    const auto &o = x_observations[j], &p = y_observations[j];
+    EXPECT_EQ(o.keyframe, p.keyframe);
+    EXPECT_EQ(o.landmark, p.landmark);
+    EXPECT_EQ(o.u, p.u);
+    EXPECT_EQ(o.v, p.v);
+    EXPECT_EQ(std::isnan(o.u_right), std::isnan(p.u_right));
+    if (!std::isnan(o.u_right)) {
+      EXPECT_EQ(o.u_right, p.u_right);
+    }
+    EXPECT_EQ(o.sigma_px, p.sigma_px);
+  }
+  ASSERT_EQ(x_features.size(), y_features.size());
+  for (std::size_t j = 0; j < x_features.size(); ++j) {
+    const cv::KeyPoint &k = x_features.keypoints[j], &l = y_features.keypoints[j];
+    EXPECT_EQ(k.pt, l.pt);
+    EXPECT_EQ(k.size, l.size);
+    EXPECT_EQ(k.angle, l.angle);
+    EXPECT_EQ(k.response, l.response);
+    EXPECT_EQ(k.octave, l.octave);
+    EXPECT_EQ(k.class_id, l.class_id);
+    EXPECT_EQ(x_features.landmarks[j], y_features.landmarks[j]);
+    const Eigen::Vector3d &p = x_features.points_c[j], &q = y_features.points_c[j];
+    EXPECT_EQ(p.hasNaN(), q.hasNaN());
+    if (!p.hasNaN()) {
+      EXPECT_EQ(p, q);
+    }
+  }
+  EXPECT_TRUE(SameColor(x_features.descriptors, y_features.descriptors));
+}
+
 // A keyframe's observations and features live in its record: they count against the budget,
 // spill with the images and come back bit-exact, so a long run's store stays within the budget
 // however many keyframes it holds (docs/benchmarks.md "11 laps").
@@ -372,28 +409,9 @@ TEST(KeyframeStoreTest, ObservationsAndFeaturesSpillWithTheImages) {
     const Keyframe expected = make(i);
     const KeyframeInfo info = store.Info(KeyframeId(i));
     EXPECT_EQ(info.spilled, i != n - 1) << i;
-    ASSERT_EQ(info.observations.size(), expected.observations.size()) << i;
-    for (std::size_t k = 0; k < info.observations.size(); ++k) {
-      const auto &a = info.observations[k], &b = expected.observations[k];
-      EXPECT_EQ(a.keyframe, KeyframeId(i));
-      EXPECT_EQ(a.landmark, b.landmark);
-      EXPECT_EQ(a.u, b.u);
-      EXPECT_EQ(a.v, b.v);
-      EXPECT_EQ(std::isnan(a.u_right), std::isnan(b.u_right));
-      if (!std::isnan(b.u_right)) {
-        EXPECT_EQ(a.u_right, b.u_right);
-      }
-      EXPECT_EQ(a.sigma_px, b.sigma_px);
-    }
-    ASSERT_EQ(info.features.size(), expected.features.size()) << i;
-    for (std::size_t k = 0; k < info.features.size(); ++k) {
-      EXPECT_EQ(info.features.keypoints[k].pt, expected.features.keypoints[k].pt);
-      EXPECT_EQ(info.features.keypoints[k].octave, expected.features.keypoints[k].octave);
-      EXPECT_EQ(info.features.landmarks[k], expected.features.landmarks[k]);
-      const Eigen::Vector3d &p = info.features.points_c[k], &q = expected.features.points_c[k];
-      EXPECT_TRUE(p.allFinite() ? p == q : !q.allFinite()) << k;
-    }
-    EXPECT_EQ(cv::norm(info.features.descriptors, expected.features.descriptors, cv::NORM_L1), 0.0);
+    std::vector<optimization::BaObservation> expected_observations = expected.observations;
+    for (auto& o : expected_observations) o.keyframe = KeyframeId(i);  // Add fills it in
+    ExpectSameMetadata(info.observations, info.features, expected_observations, expected.features);
   }
 }
 
@@ -543,36 +561,7 @@ void ExpectSameStore(const KeyframeStore& a, const KeyframeStore& b) {
     EXPECT_EQ(x.covariance_ok, y.covariance_ok);
     EXPECT_EQ(x.depth_quantum_m, y.depth_quantum_m);
     EXPECT_EQ(x.image_bytes, y.image_bytes);
-    ASSERT_EQ(x.observations.size(), y.observations.size());
-    for (std::size_t j = 0; j < x.observations.size(); ++j) {
-      const auto &o = x.observations[j], &p = y.observations[j];
-      EXPECT_EQ(o.keyframe, p.keyframe);
-      EXPECT_EQ(o.landmark, p.landmark);
-      EXPECT_EQ(o.u, p.u);
-      EXPECT_EQ(o.v, p.v);
-      EXPECT_EQ(std::isnan(o.u_right), std::isnan(p.u_right));
-      if (!std::isnan(o.u_right)) {
-        EXPECT_EQ(o.u_right, p.u_right);
-      }
-      EXPECT_EQ(o.sigma_px, p.sigma_px);
-    }
-    ASSERT_EQ(x.features.size(), y.features.size());
-    for (std::size_t j = 0; j < x.features.size(); ++j) {
-      const cv::KeyPoint &k = x.features.keypoints[j], &l = y.features.keypoints[j];
-      EXPECT_EQ(k.pt, l.pt);
-      EXPECT_EQ(k.size, l.size);
-      EXPECT_EQ(k.angle, l.angle);
-      EXPECT_EQ(k.response, l.response);
-      EXPECT_EQ(k.octave, l.octave);
-      EXPECT_EQ(k.class_id, l.class_id);
-      EXPECT_EQ(x.features.landmarks[j], y.features.landmarks[j]);
-      const Eigen::Vector3d &p = x.features.points_c[j], &q = y.features.points_c[j];
-      EXPECT_EQ(p.hasNaN(), q.hasNaN());
-      if (!p.hasNaN()) {
-        EXPECT_EQ(p, q);
-      }
-    }
-    EXPECT_TRUE(SameColor(x.features.descriptors, y.features.descriptors));
+    ExpectSameMetadata(x.observations, x.features, y.observations, y.features);
     const auto images_a = a.Images(x.id), images_b = b.Images(y.id);
     const DepthComparison cmp = CompareDepth(images_a->depth, images_b->depth);
     EXPECT_EQ(cmp.nan_mismatches, 0);
