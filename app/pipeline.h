@@ -99,9 +99,10 @@ struct LoopOptions {
   /// The BA after a loop: 0 = over every keyframe (a global BA); N > 0 = the keyframes from N
   /// before the loop's match keyframe to the newest are free, older ones observing their
   /// landmarks fixed. On a long run over a revisited area that is one lap, so its time and memory
-  /// stop growing with the run (docs/benchmarks.md "11 laps"); on a single loop the match is near
-  /// the start and it is the global BA. The final BA (ba.global_at_end) is always global.
-  int ba_window_margin_keyframes = 0;
+  /// stop growing with the run (docs/benchmarks.md "11 laps": same ATE, 1.5 s instead of 3.9 s
+  /// p50); on a single loop the match is near the start and it is the global BA. The final BA
+  /// (ba.global_at_end) is always global.
+  int ba_window_margin_keyframes = 20;
   void Check() const;
 };
 
@@ -229,7 +230,7 @@ struct PipelineProgress {
   bool ba_running = false, refresh_running = false;
   double store_memory_mb = 0.0, store_spilled_mb = 0.0;  ///< keyframe store images, MB
   /// What the long-lived state holds, MB (estimates from element sizes; docs/pipeline.md
-  /// "Memory"): the store's features and observations, the primary grid (OpenVDB memUsage, every
+  /// "Outputs"): the store's features and observations, the primary grid (OpenVDB memUsage, every
   /// 100 fused frames), the BA thread's landmarks and observations, the loop detector.
   double store_metadata_mb = 0.0, primary_mb = 0.0, ba_state_mb = 0.0, loop_detector_mb = 0.0;
 };

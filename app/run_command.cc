@@ -89,7 +89,7 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"loop.min_score_ratio", T::kDouble, "0.3",
        "a candidate needs this share of the best neighbour's BoW score"},
       {"loop.min_inliers", T::kInt, "30", "verified loops need this many RANSAC inliers"},
-      {"loop.ba_window_margin_keyframes", T::kInt, "0",
+      {"loop.ba_window_margin_keyframes", T::kInt, "20",
        "BA after a loop: 0 = every keyframe; N = from N before the match keyframe to the newest"},
       {"loop.translation_sigma_per_m", T::kDouble, "0.01",
        "pose graph: translation sigma of a sequential edge per metre between its keyframes"},
