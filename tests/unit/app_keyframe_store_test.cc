@@ -94,6 +94,14 @@ KeyframeStoreOptions InMemoryOptions() {
   return options;
 }
 
+// Spilling to dir/spill beyond `budget_mb`.
+KeyframeStoreOptions SpillingOptions(const test::TempDir& dir, double budget_mb) {
+  KeyframeStoreOptions options;
+  options.memory_budget_mb = budget_mb;
+  options.spill_dir = dir / "spill";
+  return options;
+}
+
 TEST(KeyframeStoreTest, OptionsCheckNamesTheKey) {
   KeyframeStoreOptions options;  // budget 1024 MB without a spill folder
   try {
@@ -196,9 +204,7 @@ TEST(KeyframeStoreTest, AddChecksIdsImagesAndObservations) {
 
 TEST(KeyframeStoreTest, SpillingKeepsMemoryUnderBudgetAndReadsBack) {
   test::TempDir dir;
-  KeyframeStoreOptions options;
-  options.memory_budget_mb = 0.25;
-  options.spill_dir = dir / "spill";
+  const KeyframeStoreOptions options = SpillingOptions(dir, 0.25);
   const int n = 30;
   std::string spill_folder;
   {
@@ -362,9 +368,7 @@ void ExpectSameMetadata(const std::vector<optimization::BaObservation>& x_observ
 // however many keyframes it holds (docs/benchmarks.md "11 laps").
 TEST(KeyframeStoreTest, ObservationsAndFeaturesSpillWithTheImages) {
   test::TempDir dir;
-  KeyframeStoreOptions options;
-  options.memory_budget_mb = 0.5;
-  options.spill_dir = dir / "spill";
+  const KeyframeStoreOptions options = SpillingOptions(dir, 0.5);
   KeyframeStore store(options);
   const int n = 40, features = 1500;  // ~150 kB of metadata and ~12 kB of images per keyframe
   auto make = [&](int i) {
@@ -579,9 +583,8 @@ std::string ReadText(const std::string& path) {
 
 TEST(KeyframeStoreTest, SaveLoadRoundTrip) {
   test::TempDir dir;
-  KeyframeStoreOptions options;
-  options.memory_budget_mb = 0.05;  // some keyframes are saved from their spill files
-  options.spill_dir = dir / "spill";
+  const KeyframeStoreOptions options =
+      SpillingOptions(dir, 0.05);  // some keyframes are saved from their spill files
   KeyframeStore store(options);
   FillForCheckpoint(&store, 8);
   ASSERT_GT(store.stats().spilled, 0u);
@@ -626,9 +629,7 @@ TEST(KeyframeStoreTest, SaveLoadRoundTrip) {
 // when taken, although keyframes were added, poses moved and records spilled in between.
 TEST(KeyframeStoreTest, ASnapshotWrittenLaterHoldsTheStoreAsTaken) {
   test::TempDir dir;
-  KeyframeStoreOptions options;
-  options.memory_budget_mb = 0.05;
-  options.spill_dir = dir / "spill";
+  const KeyframeStoreOptions options = SpillingOptions(dir, 0.05);
   KeyframeStore store(options);
   FillForCheckpoint(&store, 5);
   const std::size_t spilled_when_taken = store.stats().spilled;
@@ -701,9 +702,7 @@ TEST(KeyframeStoreTest, CorruptCheckpointIsAnInputErrorNamingTheFile) {
 // reference, stored and spilled like keyframe images.
 TEST(KeyframeStoreTest, FramesTiedToKeyframes) {
   test::TempDir dir;
-  KeyframeStoreOptions options;
-  options.memory_budget_mb = 0.03;  // about three 64x48 frames
-  options.spill_dir = dir / "spill";
+  const KeyframeStoreOptions options = SpillingOptions(dir, 0.03);  // about three 64x48 frames
   KeyframeStore store(options);
   EXPECT_THROW(store.AddFrame(FrameId(0), 0, KeyframeId(0), Pose::Identity(), {}),
                std::out_of_range);  // no keyframe yet
