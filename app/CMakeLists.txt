@@ -1,7 +1,7 @@
 # dg::pipeline: the config loader, the shared mapping setup, queues, the keyframe store and the
 # Pipeline that owns the threads of `dualgrid run`. Threads live only here (DESIGN.md).
 dg_add_library(pipeline
-  SOURCES config.cc mapping_setup.cc keyframe_store.cc pipeline.cc checkpoint.cc
+  SOURCES ba_landmarks.cc config.cc mapping_setup.cc keyframe_store.cc pipeline.cc checkpoint.cc
   PUBLIC_DEPS dg::core dg::io dg::mapping dg::tracking dg::optimization
   PRIVATE_DEPS yaml-cpp opencv_imgcodecs opencv_imgproc)
 

@@ -17,6 +17,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
+#include "app/ba_landmarks.h"
 #include "app/bounded_queue.h"
 #include "app/checkpoint.h"
 #include "core/error.h"
@@ -257,6 +258,7 @@ struct Pipeline::State {
   std::vector<FrameRecord> records;            ///< mapping thread
   std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
   std::size_t landmarks = 0;                   ///< BA thread
+  std::size_t landmarks_culled = 0;            ///< BA thread
   bool interrupted = false;                    ///< loader thread
   /// refresh.incremental_verify: each incremental build against the full rebuild (refresh thread).
   std::vector<mapping::GridDifference> incremental_checks;
@@ -732,9 +734,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
 
   // ---- BA: local BA per new keyframe, global every N keyframes and at the end.
   auto ba_body = [&] {
-    std::unordered_map<std::int64_t, Eigen::Vector3d> landmarks;
-    std::unordered_map<std::int64_t, std::vector<optimization::BaObservation>> observations;
-    std::unordered_map<std::int64_t, std::vector<std::int64_t>> observers;  // landmark -> kfs
+    BaLandmarks landmarks;
     std::unordered_map<std::int64_t, Pose> T_o_k;  // odometry pose of each keyframe
     const optimization::BundleAdjuster local(o.ba.local);
     const optimization::BundleAdjuster global(o.ba.global);
@@ -758,13 +758,30 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     if (s.resumed_ba) {
       // Resuming: the checkpoint's landmarks; observations are read from the store as usual;
       // the place-recognition database is rebuilt from the stored keyframes' features.
-      for (const auto& [id, p] : s.resumed_ba->landmarks) landmarks[id.value()] = p;
+      for (const auto& [id, p] : s.resumed_ba->landmarks) landmarks.Set(id, p);
       since_global = s.resumed_ba->since_global;
       if (detector) {
         for (const KeyframeInfo& info : s.store->AllInfo())
           detector->Process(info.id, info.features);
       }
     }
+
+    // A keyframe's observations, read from the store once (they never change).
+    auto read_observations = [&](KeyframeId id) {
+      landmarks.AddKeyframe(id, s.store->Info(id).observations);
+    };
+    // ba.cull_single_view_landmarks: keyframes [cull_next, horizon) of the pose list lose the
+    // landmarks only they observe; no new keyframe can see those any more (the tracker forgets a
+    // landmark unseen for map.max_unseen_frames frames, and keyframes are at least a frame apart).
+    std::size_t cull_next = 0;
+    const std::size_t cull_lag =
+        static_cast<std::size_t>(std::max(0, o.ba.local.local_window_keyframes)) +
+        static_cast<std::size_t>(std::max(0, o.tracker.map.max_unseen_frames)) + 1;
+    auto cull = [&](const std::vector<std::pair<KeyframeId, Pose>>& poses) {
+      if (!o.ba.cull_single_view_landmarks || poses.size() <= cull_lag) return;
+      for (; cull_next < poses.size() - cull_lag; ++cull_next)
+        s.landmarks_culled += landmarks.CullSingleView(poses[cull_next].first);
+    };
 
     // Writes a loop closure's poses back. Keyframes added after the snapshot chain from its newest
     // keyframe by odometry: they move with that keyframe's correction, under pose_mutex. Local
@@ -793,19 +810,31 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const auto t0 = Clock::now();
       // Observations of the query keyframe (and of the others) from the store, once.
       for (const auto& [id, pose] : s.store->Poses()) {
-        if (observations.count(id.value())) continue;
-        std::vector<optimization::BaObservation>& obs = observations[id.value()];
-        obs = s.store->Info(id).observations;
-        for (const auto& ob : obs) observers[ob.landmark.value()].push_back(id.value());
+        if (!landmarks.HasKeyframe(id)) read_observations(id);
       }
       const KeyframeInfo match = s.store->Info(lc.match);
-      std::vector<optimization::BaObservation>& query_obs = observations[lc.query.value()];
-      int added = 0;
+      int added = 0, restored = 0;
       for (const auto& [qi, mi] : lc.matches) {
         const auto q = static_cast<std::size_t>(qi), m = static_cast<std::size_t>(mi);
         if (m >= match.features.landmarks.size() || q >= loop_features.keypoints.size()) continue;
         const LandmarkId l = match.features.landmarks[m];
-        if (!l.valid() || !landmarks.count(l.value())) continue;
+        if (!l.valid()) continue;
+        if (!landmarks.Contains(l)) {
+          // Culled (seen by the match keyframe only): back from the match keyframe's stored
+          // observation and its point, at the keyframe's current pose — where the culled
+          // landmark's BA optimum was, the single observation fitted exactly.
+          const Eigen::Vector3d& p_c = match.features.points_c[m];
+          const auto ob =
+              std::find_if(match.observations.begin(), match.observations.end(),
+                           [&](const optimization::BaObservation& b) { return b.landmark == l; });
+          if (!o.ba.cull_single_view_landmarks || !p_c.allFinite() ||
+              ob == match.observations.end())
+            continue;
+          landmarks.Set(l, match.T_w_c * p_c);
+          landmarks.AddObservation(*ob);
+          --s.landmarks_culled;
+          ++restored;
+        }
         optimization::BaObservation ob;
         ob.keyframe = lc.query;
         ob.landmark = l;
@@ -817,9 +846,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                          : NAN;
         ob.sigma_px = o.tracker.sigma_px *
                       std::pow(o.tracker.features.pyramid_scale, loop_features.keypoints[q].octave);
-        query_obs.push_back(ob);
-        observers[l.value()].push_back(lc.query.value());
-        ++added;
+        if (landmarks.AddObservation(ob)) ++added;
       }
       // Pose graph over every keyframe: sequential edges from the current poses, the loop edge.
       const std::vector<std::pair<KeyframeId, Pose>> before = s.store->Poses();
@@ -866,18 +893,13 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         correction[before[k].first.value()] = graph.nodes[k].T_w_c * before[k].second.inverse();
         moved.emplace_back(before[k].first, graph.nodes[k].T_w_c);
       }
-      for (auto& [id, p] : landmarks) {
-        const auto it = observers.find(id);
-        if (it == observers.end() || it->second.empty()) continue;
-        const auto cit = correction.find(it->second.front());
-        if (cit != correction.end()) p = cit->second * p;
-      }
+      landmarks.MoveWithFirstObserver(correction);
       write_back(moved, before);
       ++c.loops_accepted;
       Log().info(
           "run: loop closed: keyframe {} -> {} ({} inliers, {} landmark observations "
-          "added), pose graph moved the newest keyframe {:.2f} m",
-          lc.query.value(), lc.match.value(), lc.inliers, added,
+          "added, {} culled landmarks restored), pose graph moved the newest keyframe {:.2f} m",
+          lc.query.value(), lc.match.value(), lc.inliers, added, restored,
           (moved.back().second.translation() - before.back().second.translation()).norm());
     };
     while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
@@ -887,8 +909,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       auto absorb = [&](const BaRequest& r) {
         if (r.checkpoint) {  // every keyframe before it is absorbed: answer with the state
           BaThreadState state;
-          state.landmarks.reserve(landmarks.size());
-          for (const auto& [id, p] : landmarks) state.landmarks.emplace_back(LandmarkId(id), p);
+          state.landmarks = landmarks.All();
           state.since_global = since_global + new_keyframes;
           state.counters = c;
           r.checkpoint->set_value(state.Encode());
@@ -900,7 +921,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         KeyframeInfo info = s.store->Info(r.keyframe);
         // The landmarks were placed at the keyframe's insertion pose; it may have moved since.
         const Pose moved_since = info.T_w_c * info.T_w_c_initial.inverse();
-        for (const auto& [id, p] : r.new_landmarks) landmarks[id.value()] = moved_since * p;
+        for (const auto& [id, p] : r.new_landmarks) landmarks.Set(id, moved_since * p);
         if (detector) {
           const auto t0 = Clock::now();
           std::optional<tracking::LoopCandidate> found =
@@ -934,11 +955,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       // keyframe never change: they are read from the store once.
       const std::vector<std::pair<KeyframeId, Pose>> poses = s.store->Poses();
       for (const auto& [id, pose] : poses) {
-        if (observations.count(id.value())) continue;
-        std::vector<optimization::BaObservation>& obs = observations[id.value()];
-        obs = s.store->Info(id).observations;
-        for (const auto& ob : obs) observers[ob.landmark.value()].push_back(id.value());
+        if (!landmarks.HasKeyframe(id)) read_observations(id);
       }
+      cull(poses);
       if (poses.size() < 2) continue;
       if (loop && !final && o.loop.ba_window_margin_keyframes > 0) {
         // The BA after a loop frees the keyframes from the margin before the match to the newest
@@ -954,29 +973,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
                                          ? poses.size() - static_cast<std::size_t>(window)
                                          : 0;
-      std::unordered_set<std::int64_t> used_landmarks, used_keyframes;
-      for (std::size_t k = first_free; k < poses.size(); ++k) {
-        used_keyframes.insert(poses[k].first.value());
-        for (const auto& ob : observations.at(poses[k].first.value())) {
-          if (landmarks.count(ob.landmark.value())) used_landmarks.insert(ob.landmark.value());
-        }
-      }
-      for (std::int64_t l : used_landmarks) {
-        for (std::int64_t k : observers.at(l)) used_keyframes.insert(k);
-      }
-      optimization::BaProblem problem;
-      problem.camera = camera;
-      for (std::size_t k = 0; k < poses.size(); ++k) {
-        const std::int64_t id = poses[k].first.value();
-        if (!used_keyframes.count(id)) continue;
-        problem.keyframes.push_back({poses[k].first, poses[k].second, k == 0});
-        for (const auto& ob : observations.at(id)) {
-          if (used_landmarks.count(ob.landmark.value())) problem.observations.push_back(ob);
-        }
-      }
-      for (std::int64_t id : used_landmarks) {
-        problem.landmarks.push_back({LandmarkId(id), landmarks.at(id), false});
-      }
+      optimization::BaProblem problem = landmarks.Problem(poses, first_free, camera);
       s.ba_running = true;
       const auto t0 = Clock::now();
       optimization::BaResult result;
@@ -991,20 +988,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.ba_running = false;
       ++c.ba_runs;
       ++s.ba_runs;
-      // Memory of this thread's state (estimate: unordered_map nodes and buckets, vectors),
-      // every 10th solve: it walks every landmark.
+      // Memory of this thread's state every 10th solve (the estimate walks every landmark).
       if (c.ba_runs % 10 == 1) {
-        std::size_t bytes =
-            (landmarks.size() + observers.size() + observations.size()) *
-                (sizeof(void*) + sizeof(std::int64_t)) +
-            landmarks.size() * sizeof(Eigen::Vector3d) +
-            (landmarks.bucket_count() + observers.bucket_count() + observations.bucket_count()) *
-                sizeof(void*);
-        for (const auto& [id, kfs] : observers)
-          bytes += sizeof(kfs) + kfs.capacity() * sizeof(std::int64_t);
-        for (const auto& [id, obs] : observations)
-          bytes += sizeof(obs) + obs.capacity() * sizeof(optimization::BaObservation);
-        s.ba_state_mb = static_cast<double>(bytes) / (1024.0 * 1024.0);
+        s.ba_state_mb = static_cast<double>(landmarks.MemoryBytes()) / (1024.0 * 1024.0);
         if (detector)
           s.loop_detector_mb = static_cast<double>(detector->MemoryBytes()) / (1024.0 * 1024.0);
       }
@@ -1043,7 +1029,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       // a pose-aware refresh fuses with, ALGORITHMS.md §13).
       for (const auto& kc : result.covariances) s.store->SetCovariance(kc.keyframe, kc.covariance);
       c.ba_covariances += result.covariances.size();
-      for (const auto& l : problem.landmarks) landmarks[l.id.value()] = l.p_w;
+      landmarks.Update(problem);
       if (o.ba.correct_tracker) {
         // The tracker tracks the next frames against the solved landmarks, expressed in its
         // odometry frame through the snapshot's newest keyframe (the one its current pose chains
@@ -1067,33 +1053,17 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
     }
     s.landmarks = landmarks.size();
-    if (!observers.empty()) {
-      // Track lengths (keyframes observing each landmark) and the stereo share: what the BA
-      // has to work with (docs/benchmarks.md "BA and drift").
-      std::vector<std::size_t> lengths;
-      lengths.reserve(observers.size());
-      for (const auto& [id, kfs] : observers) lengths.push_back(kfs.size());
-      std::sort(lengths.begin(), lengths.end());
-      double sum = 0.0;
-      std::size_t three = 0;
-      for (std::size_t n : lengths) {
-        sum += static_cast<double>(n);
-        if (n >= 3) ++three;
-      }
-      std::size_t stereo = 0, total = 0;
-      for (const auto& [id, obs] : observations) {
-        for (const auto& ob : obs) {
-          ++total;
-          if (std::isfinite(ob.u_right)) ++stereo;
-        }
-      }
+    const BaLandmarks::TrackStats t = landmarks.Tracks(s.landmarks_culled);
+    if (t.landmarks > 0) {
+      // Track lengths (keyframes observing each landmark, culled ones had one) and the stereo
+      // share of the held observations: what the BA has to work with (docs/benchmarks.md "BA and
+      // drift").
       Log().info(
-          "run: landmark tracks: {} landmarks, keyframes per landmark mean {:.2f}, p50 {}, p90 {}, "
-          "max {}, {:.1f} % in >= 3 keyframes; {} observations, {:.1f} % stereo",
-          lengths.size(), sum / static_cast<double>(lengths.size()), lengths[lengths.size() / 2],
-          lengths[lengths.size() * 9 / 10], lengths.back(),
-          100.0 * static_cast<double>(three) / static_cast<double>(lengths.size()), total,
-          total > 0 ? 100.0 * static_cast<double>(stereo) / static_cast<double>(total) : 0.0);
+          "run: landmark tracks: {} landmarks ({} culled), keyframes per landmark mean {:.2f}, "
+          "p50 {}, p90 {}, max {}, {:.1f} % in >= 3 keyframes; {} observations held, {:.1f} % "
+          "stereo",
+          t.landmarks, s.landmarks_culled, t.mean_keyframes, t.p50, t.p90, t.max,
+          100.0 * t.share_in_three_or_more, t.observations, 100.0 * t.stereo_share);
     }
     if (detector) c.loops_rejected = static_cast<std::size_t>(detector->stats().rejected);
     std::lock_guard<std::mutex> lock(s.slot_mutex);
@@ -1452,6 +1422,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
   }
   if (s.store) r.keyframe_stats = s.store->stats();
   r.landmarks = s.landmarks;
+  r.landmarks_culled = s.landmarks_culled;
   r.interrupted = s.interrupted;
   r.resumed_at_frame = s.resume ? s.resume->next_index : 0;
   r.wall_s = std::chrono::duration<double>(Clock::now() - start).count();

@@ -77,6 +77,13 @@ struct BaThreadOptions {
   double max_local_correction_m = 2.0;
   double max_global_correction_m = 20.0;
   double max_correction_deg = 10.0;
+  /// Landmarks seen by one keyframe only, once that keyframe is older than the local window plus
+  /// the tracker's map.max_unseen_frames (no new keyframe can observe them any more), are dropped
+  /// from the BA thread's state and from every later solve. Lossless for the BA: one keyframe's
+  /// observation of a landmark is fitted exactly by the landmark and constrains no pose. On the
+  /// 5 000-frame laps run they are 84 % of the landmarks (docs/benchmarks.md "11 laps"). A loop
+  /// closure that matches one brings it back from the match keyframe's stored observation.
+  bool cull_single_view_landmarks = true;
   void Check() const;
 };
 
@@ -212,7 +219,9 @@ struct PipelineResult {
   /// replay (its catch-up), swap_stall (the swap on the mapping thread).
   StageTimes times;
   KeyframeStore::Stats keyframe_stats{};
-  std::size_t landmarks = 0;
+  std::size_t landmarks = 0;  ///< in the BA thread's state at the end
+  /// Landmarks dropped by ba.cull_single_view_landmarks (this process; a resumed run starts at 0).
+  std::size_t landmarks_culled = 0;
   bool interrupted = false;  ///< stopped by the stop flag before the end of the data
   /// Frames read before the checkpoint this run resumed from (0: not resumed); counters include
   /// them, stage times do not.

@@ -80,6 +80,9 @@ std::vector<ConfigKey> RunConfigSchema() {
        "store; a pose-aware refresh fuses with it instead of the tracker's"},
       {"ba.abort_keeps_progress", T::kBool, "true",
        "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},
+      {"ba.cull_single_view_landmarks", T::kBool, "true",
+       "landmarks seen by one keyframe leave the BA once no new keyframe can see them "
+       "(lossless; bounds the BA state and the global BA)"},
       {"loop.enabled", T::kBool, "true",
        "loop closure: place recognition, verification, pose graph, global BA (pose_source vo)"},
       {"loop.vocabulary", T::kString, "",
@@ -195,6 +198,7 @@ int RunRun(const RunArgs& args) {
   o.ba.global_at_end = config.GetBool("ba.global_at_end");
   o.ba.correct_tracker = config.GetBool("ba.correct_tracker");
   o.ba.local.abort_keeps_progress = config.GetBool("ba.abort_keeps_progress");
+  o.ba.cull_single_view_landmarks = config.GetBool("ba.cull_single_view_landmarks");
   o.ba.local.compute_covariance = config.GetBool("ba.covariance");
   o.ba.global.local_window_keyframes = 0;
   o.ba.global.max_iterations = config.GetInt("ba.global_max_iterations");
@@ -406,6 +410,7 @@ int RunRun(const RunArgs& args) {
         {"worst_mean_abs_tsdf", worst_mean}};
   }
   report["landmarks"] = result.landmarks;
+  report["landmarks_culled"] = result.landmarks_culled;
   report["interrupted"] = result.interrupted;
   report["resumed_at_frame"] = result.resumed_at_frame;
   report["checkpoints"] = c.checkpoints;
