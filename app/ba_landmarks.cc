@@ -14,10 +14,11 @@ void BaLandmarks::AddKeyframe(KeyframeId id,
     throw std::logic_error("BaLandmarks::AddKeyframe: keyframe " + std::to_string(id.value()) +
                            " added twice");
   }
-  observations.erase(
+  const auto held =
       std::remove_if(observations.begin(), observations.end(),
-                     [&](const optimization::BaObservation& ob) { return !Contains(ob.landmark); }),
-      observations.end());
+                     [&](const optimization::BaObservation& ob) { return !Contains(ob.landmark); });
+  dropped_observations_ += static_cast<std::size_t>(observations.end() - held);
+  observations.erase(held, observations.end());
   observations.shrink_to_fit();
   for (const auto& ob : observations) observers_[ob.landmark.value()].push_back(id.value());
   observations_[id.value()] = std::move(observations);

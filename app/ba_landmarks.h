@@ -51,6 +51,9 @@ class BaLandmarks {
   /// that observed it; landmarks without an observer or a correction stay.
   void MoveWithFirstObserver(const std::unordered_map<std::int64_t, Pose>& correction);
 
+  /// Observations AddKeyframe dropped (their landmark was not held).
+  std::size_t dropped_observations() const { return dropped_observations_; }
+
   /// Every landmark, for a checkpoint.
   std::vector<std::pair<LandmarkId, Eigen::Vector3d>> All() const;
   /// Estimate of the memory held: map nodes and buckets, vectors.
@@ -72,6 +75,7 @@ class BaLandmarks {
   std::unordered_map<std::int64_t, Eigen::Vector3d> positions_;
   std::unordered_map<std::int64_t, std::vector<optimization::BaObservation>> observations_;
   std::unordered_map<std::int64_t, std::vector<std::int64_t>> observers_;  // landmark -> kfs
+  std::size_t dropped_observations_ = 0;
 };
 
 }  // namespace dg::pipeline

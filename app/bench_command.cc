@@ -502,7 +502,7 @@ int RunMappingBench(const BenchArgs& args) {
             entry["blocks"] = grid.BlockCount();
             entry["observed_voxels"] = grid.ActiveVoxelCount();
             entry["bytes_per_voxel"] = grid.BytesPerVoxel();
-            entry["grid_mb"] = grid.MemoryBytes() / 1048576.0;
+            entry["grid_mb"] = BytesToMb(static_cast<double>(grid.MemoryBytes()));
             entry["peak_rss_mb_so_far"] = PeakRssMb();
             entry["bytes_per_observed_voxel"] =
                 grid.ActiveVoxelCount() ? double(grid.MemoryBytes()) / grid.ActiveVoxelCount()
@@ -724,7 +724,7 @@ int RunMappingBench(const BenchArgs& args) {
       const double bytes = e["voxels"].get<double>() * e["bytes_per_voxel_payload"].get<double>();
       std::printf("| %s | Open3D ScalableTSDFVolume | %zu | %zu (payload) | %.0f | %.0f (peer) |\n",
                   VoxelTag(voxel).c_str(), e["voxels"].get<std::size_t>(),
-                  e["bytes_per_voxel_payload"].get<std::size_t>(), bytes / 1048576.0,
+                  e["bytes_per_voxel_payload"].get<std::size_t>(), BytesToMb(bytes),
                   e["peak_rss_mb"].get<double>());
       break;
     }

@@ -20,6 +20,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/timing.h"
 #include "io/atomic_file.h"
 
 namespace dg::pipeline {
@@ -44,7 +45,6 @@ namespace {
 constexpr char kRecordMagic[4] = {'D', 'G', 'K', 'I'};
 constexpr char kManifestMagic[4] = {'D', 'G', 'K', 'S'};
 constexpr std::uint32_t kFormatVersion = 3;
-constexpr double kBytesPerMb = 1024.0 * 1024.0;
 constexpr double kMaxDepthValue = 65535.0;  // uint16; 0 means invalid
 constexpr const char* kManifestFile = "store.bin";
 
@@ -458,7 +458,7 @@ struct KeyframeStore::State {
   std::vector<SpillJob> PickSpills() {
     std::vector<SpillJob> jobs;
     if (spill_folder.empty()) return jobs;
-    const double budget_bytes = options.memory_budget_mb * kBytesPerMb;
+    const double budget_bytes = MbToBytes(options.memory_budget_mb);
     std::size_t remaining = memory_bytes - pending_bytes;
     for (auto& item : items) {
       if (static_cast<double>(remaining) <= budget_bytes) break;
@@ -784,7 +784,7 @@ KeyframeStore::Stats KeyframeStore::stats() const {
   for (const auto& item : state_->items) {
     if (item.record) metadata_bytes += item.metadata_bytes;
   }
-  s.metadata_mb = static_cast<double>(metadata_bytes) / kBytesPerMb;
+  s.metadata_mb = BytesToMb(static_cast<double>(metadata_bytes));
   for (const auto& item : state_->items) {
     if (item.record) {
       ++s.in_memory;
@@ -792,8 +792,8 @@ KeyframeStore::Stats KeyframeStore::stats() const {
       ++s.spilled;
     }
   }
-  s.memory_mb = static_cast<double>(state_->memory_bytes) / kBytesPerMb;
-  s.spilled_mb = static_cast<double>(state_->spilled_bytes) / kBytesPerMb;
+  s.memory_mb = BytesToMb(static_cast<double>(state_->memory_bytes));
+  s.spilled_mb = BytesToMb(static_cast<double>(state_->spilled_bytes));
   s.spill_reads = state_->spill_reads;
   s.spill_writes = state_->spill_writes;
   return s;

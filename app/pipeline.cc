@@ -697,7 +697,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
       if (c.frames_fused_primary % 100 == 0)
-        s.primary_mb = static_cast<double>(s.primary->MemoryBytes()) / (1024.0 * 1024.0);
+        s.primary_mb = BytesToMb(static_cast<double>(s.primary->MemoryBytes()));
     }
     s.checkpoint_jobs.Close();  // the checkpoint thread writes what it holds, then ends
     if (s.failed) return;
@@ -729,12 +729,13 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     c.frames_in_final_grid = frames_in_grid;
     c.keyframes_in_final_grid = keyframes_in_grid;
     s.voxels = s.primary->ActiveVoxelCount();
-    s.primary_mb = static_cast<double>(s.primary->MemoryBytes()) / (1024.0 * 1024.0);
+    s.primary_mb = BytesToMb(static_cast<double>(s.primary->MemoryBytes()));
   };
 
   // ---- BA: local BA per new keyframe, global every N keyframes and at the end.
   auto ba_body = [&] {
     BaLandmarks landmarks;
+    KeyframeId newest_absorbed;  // the newest keyframe whose request this thread has taken
     std::unordered_map<std::int64_t, Pose> T_o_k;  // odometry pose of each keyframe
     const optimization::BundleAdjuster local(o.ba.local);
     const optimization::BundleAdjuster global(o.ba.global);
@@ -760,15 +761,30 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       // the place-recognition database is rebuilt from the stored keyframes' features.
       for (const auto& [id, p] : s.resumed_ba->landmarks) landmarks.Set(id, p);
       since_global = s.resumed_ba->since_global;
+      // Every keyframe of the checkpoint's store was absorbed before its state was taken.
+      const std::vector<std::pair<KeyframeId, Pose>> stored = s.store->Poses();
+      if (!stored.empty()) newest_absorbed = stored.back().first;
       if (detector) {
         for (const KeyframeInfo& info : s.store->AllInfo())
           detector->Process(info.id, info.features);
       }
     }
 
-    // A keyframe's observations, read from the store once (they never change).
-    auto read_observations = [&](KeyframeId id) {
-      landmarks.AddKeyframe(id, s.store->Info(id).observations);
+    // The stored keyframes this thread has absorbed (their landmarks are set), oldest first; the
+    // observations of those not read yet are read from the store, once (they never change). A
+    // keyframe stored but still queued is left out: its observations of the landmarks it made
+    // would be dropped as not held (BaLandmarks::AddKeyframe).
+    auto absorbed_poses = [&] {
+      std::vector<std::pair<KeyframeId, Pose>> poses = s.store->Poses();
+      poses.erase(std::remove_if(poses.begin(), poses.end(),
+                                 [&](const std::pair<KeyframeId, Pose>& p) {
+                                   return !newest_absorbed.valid() || newest_absorbed < p.first;
+                                 }),
+                  poses.end());
+      for (const auto& [id, pose] : poses) {
+        if (!landmarks.HasKeyframe(id)) landmarks.AddKeyframe(id, s.store->Info(id).observations);
+      }
+      return poses;
     };
     // ba.cull_single_view_landmarks: keyframes [cull_next, horizon) of the pose list lose the
     // landmarks only they observe; no new keyframe can see those any more (the tracker forgets a
@@ -808,10 +824,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     // keyframe that first observed them; the global BA that follows refines it all.
     auto close_loop = [&](const tracking::LoopCandidate& lc) {
       const auto t0 = Clock::now();
-      // Observations of the query keyframe (and of the others) from the store, once.
-      for (const auto& [id, pose] : s.store->Poses()) {
-        if (!landmarks.HasKeyframe(id)) read_observations(id);
-      }
+      absorbed_poses();  // the observations of the query keyframe (and the others)
       const KeyframeInfo match = s.store->Info(lc.match);
       int added = 0, restored = 0;
       for (const auto& [qi, mi] : lc.matches) {
@@ -917,6 +930,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         }
         if (!r.keyframe.valid()) return;
         ++new_keyframes;
+        newest_absorbed = r.keyframe;
         T_o_k[r.keyframe.value()] = r.T_o_k;
         KeyframeInfo info = s.store->Info(r.keyframe);
         // The landmarks were placed at the keyframe's insertion pose; it may have moved since.
@@ -951,12 +965,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       int window = do_global ? 0 : o.ba.local.local_window_keyframes;
 
       // The problem: the window's keyframes, the landmarks they observe, and every other
-      // keyframe observing those (fixed by the adjuster, outside the window). Observations of a
-      // keyframe never change: they are read from the store once.
-      const std::vector<std::pair<KeyframeId, Pose>> poses = s.store->Poses();
-      for (const auto& [id, pose] : poses) {
-        if (!landmarks.HasKeyframe(id)) read_observations(id);
-      }
+      // keyframe observing those (fixed by the adjuster, outside the window).
+      const std::vector<std::pair<KeyframeId, Pose>> poses = absorbed_poses();
       cull(poses);
       if (poses.size() < 2) continue;
       if (loop && !final && o.loop.ba_window_margin_keyframes > 0) {
@@ -990,9 +1000,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       ++s.ba_runs;
       // Memory of this thread's state every 10th solve (the estimate walks every landmark).
       if (c.ba_runs % 10 == 1) {
-        s.ba_state_mb = static_cast<double>(landmarks.MemoryBytes()) / (1024.0 * 1024.0);
-        if (detector)
-          s.loop_detector_mb = static_cast<double>(detector->MemoryBytes()) / (1024.0 * 1024.0);
+        s.ba_state_mb = BytesToMb(static_cast<double>(landmarks.MemoryBytes()));
+        if (detector) s.loop_detector_mb = BytesToMb(static_cast<double>(detector->MemoryBytes()));
       }
       if (do_global) {
         ++c.global_ba_runs;
@@ -1061,9 +1070,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       Log().info(
           "run: landmark tracks: {} landmarks ({} culled), keyframes per landmark mean {:.2f}, "
           "p50 {}, p90 {}, max {}, {:.1f} % in >= 3 keyframes; {} observations held, {:.1f} % "
-          "stereo",
+          "stereo; {} observations of landmarks not held",
           t.landmarks, s.landmarks_culled, t.mean_keyframes, t.p50, t.p90, t.max,
-          100.0 * t.share_in_three_or_more, t.observations, 100.0 * t.stereo_share);
+          100.0 * t.share_in_three_or_more, t.observations, 100.0 * t.stereo_share,
+          landmarks.dropped_observations());
     }
     if (detector) c.loops_rejected = static_cast<std::size_t>(detector->stats().rejected);
     std::lock_guard<std::mutex> lock(s.slot_mutex);

@@ -341,7 +341,7 @@ int RunRun(const RunArgs& args) {
        {"store_memory_mb", result.keyframe_stats.memory_mb},
        {"store_spilled_mb", result.keyframe_stats.spilled_mb},
        {"store_metadata_mb", result.keyframe_stats.metadata_mb},
-       {"primary_mb", static_cast<double>(result.grid->MemoryBytes()) / (1024.0 * 1024.0)},
+       {"primary_mb", BytesToMb(static_cast<double>(result.grid->MemoryBytes()))},
        {"ba_state_mb", last_progress.ba_state_mb},
        {"loop_detector_mb", last_progress.loop_detector_mb},
        {"heap_in_use_mb", end_heap.in_use_mb},

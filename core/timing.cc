@@ -50,18 +50,17 @@ double CurrentRssMb() {
   std::size_t size_pages = 0, resident_pages = 0;
   if (!(statm >> size_pages >> resident_pages)) return 0.0;
   // MiB, like PeakRssMb (ru_maxrss is in KiB).
-  return static_cast<double>(resident_pages) * static_cast<double>(sysconf(_SC_PAGESIZE)) /
-         (1024.0 * 1024.0);
+  return BytesToMb(static_cast<double>(resident_pages) *
+                   static_cast<double>(sysconf(_SC_PAGESIZE)));
 }
 
 HeapUsage CurrentHeapUsage() {
   HeapUsage h;
 #if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
   const struct mallinfo2 m = mallinfo2();
-  constexpr double kMb = 1024.0 * 1024.0;
   // uordblks: allocated from the arenas; hblkhd: allocated with mmap (large blocks).
-  h.in_use_mb = static_cast<double>(m.uordblks + m.hblkhd) / kMb;
-  h.free_mb = static_cast<double>(m.fordblks) / kMb;
+  h.in_use_mb = BytesToMb(static_cast<double>(m.uordblks + m.hblkhd));
+  h.free_mb = BytesToMb(static_cast<double>(m.fordblks));
 #endif
   return h;
 }

@@ -59,6 +59,9 @@ class ScopedTimer {
   std::chrono::steady_clock::time_point start_;
 };
 
+/// Bytes in MB (MiB, 2^20 bytes), the unit of every memory figure of dualgrid.
+constexpr double BytesToMb(double bytes) { return bytes / (1024.0 * 1024.0); }
+constexpr double MbToBytes(double mb) { return mb * 1024.0 * 1024.0; }
 /// Peak resident set size of this process so far, MB (getrusage).
 double PeakRssMb();
 /// Resident set size of this process now, MB (/proc/self/statm; 0 where it cannot be read).

@@ -161,6 +161,7 @@ TEST(BaLandmarks, HeldLandmarksOnlyALoopObservationAndTheProblemWindow) {
   b.Set(LandmarkId(2), {1.0, 0.0, 5.0});
   b.AddKeyframe(KeyframeId(0), {Ob(0, 1), Ob(0, 2), Ob(0, 3)});  // 3 is not held: dropped
   EXPECT_THROW(b.AddKeyframe(KeyframeId(0), {}), std::logic_error);
+  EXPECT_EQ(b.dropped_observations(), 1u);
   EXPECT_FALSE(b.AddObservation(Ob(0, 3)));  // not held
   EXPECT_FALSE(b.AddObservation(Ob(9, 1)));  // unknown keyframe
   b.AddKeyframe(KeyframeId(1), {Ob(1, 2)});
