@@ -799,11 +799,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         s.landmarks_culled += landmarks.CullSingleView(poses[cull_next].first);
     };
 
-    // Writes a loop closure's poses back. Keyframes added after the snapshot chain from its newest
-    // keyframe by odometry: they move with that keyframe's correction, under pose_mutex. Local
-    // BA results are written without this: the newest keyframe is the least constrained one, and
-    // passing its correction on fed back into the next solves (a 500-frame walk diverged by
-    // 160 m; without it the BA tracks the odometry within 3 m).
+    // Writes a loop closure's or a global BA's poses back. Keyframes added after the snapshot chain
+    // from its newest keyframe by odometry: they move with that keyframe's correction, under
+    // pose_mutex. Local BA results are written without this: the newest keyframe is the least
+    // constrained one, and passing its correction on fed back into the next solves (a 500-frame
+    // walk diverged by 160 m; without it the BA tracks the odometry within 3 m).
     auto write_back = [&](const std::vector<std::pair<KeyframeId, Pose>>& solved,
                           const std::vector<std::pair<KeyframeId, Pose>>& snapshot) {
       std::lock_guard<std::mutex> lock(s.pose_mutex);
@@ -819,48 +819,14 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.store->SetPoses(all);
     };
 
-    // An accepted loop: the query keyframe observes the match keyframe's landmarks (the
-    // verification's inlier pairs), a pose graph moves every keyframe, landmarks follow the
-    // keyframe that first observed them; the global BA that follows refines it all.
+    // An accepted loop: a pose graph moves every keyframe; when it is usable and plausible the
+    // query keyframe observes the match keyframe's landmarks (the verification's inlier pairs),
+    // landmarks follow the keyframe that first observed them, and the global BA that follows
+    // refines it all (true). A pose graph that failed or moved a keyframe more than
+    // ba.max_global_correction_m / ba.max_correction_deg changes nothing (false): the run of
+    // 2026-12-21 where one did ("11 laps") diverged by 1 km within four loops.
     auto close_loop = [&](const tracking::LoopCandidate& lc) {
       const auto t0 = Clock::now();
-      absorbed_poses();  // the observations of the query keyframe (and the others)
-      const KeyframeInfo match = s.store->Info(lc.match);
-      int added = 0, restored = 0;
-      for (const auto& [qi, mi] : lc.matches) {
-        const auto q = static_cast<std::size_t>(qi), m = static_cast<std::size_t>(mi);
-        if (m >= match.features.landmarks.size() || q >= loop_features.keypoints.size()) continue;
-        const LandmarkId l = match.features.landmarks[m];
-        if (!l.valid()) continue;
-        if (!landmarks.Contains(l)) {
-          // Culled (seen by the match keyframe only): back from the match keyframe's stored
-          // observation and its point, at the keyframe's current pose — where the culled
-          // landmark's BA optimum was, the single observation fitted exactly.
-          const Eigen::Vector3d& p_c = match.features.points_c[m];
-          const auto ob =
-              std::find_if(match.observations.begin(), match.observations.end(),
-                           [&](const optimization::BaObservation& b) { return b.landmark == l; });
-          if (!o.ba.cull_single_view_landmarks || !p_c.allFinite() ||
-              ob == match.observations.end())
-            continue;
-          landmarks.Set(l, match.T_w_c * p_c);
-          landmarks.AddObservation(*ob);
-          --s.landmarks_culled;
-          ++restored;
-        }
-        optimization::BaObservation ob;
-        ob.keyframe = lc.query;
-        ob.landmark = l;
-        ob.u = loop_features.keypoints[q].pt.x;
-        ob.v = loop_features.keypoints[q].pt.y;
-        const Eigen::Vector3d& p_c = loop_features.points_c[q];
-        ob.u_right = std::isfinite(p_c.z()) && p_c.z() > 0.0
-                         ? ob.u - camera.fx * camera.baseline_m / p_c.z()
-                         : NAN;
-        ob.sigma_px = o.tracker.sigma_px *
-                      std::pow(o.tracker.features.pyramid_scale, loop_features.keypoints[q].octave);
-        if (landmarks.AddObservation(ob)) ++added;
-      }
       // Pose graph over every keyframe: sequential edges from the current poses, the loop edge.
       const std::vector<std::pair<KeyframeId, Pose>> before = s.store->Poses();
       optimization::PoseGraphProblem graph;
@@ -898,7 +864,58 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (!summary.usable) {
         Log().warn("run: loop {} -> {} accepted, but the pose graph failed", lc.query.value(),
                    lc.match.value());
-        return;
+        return false;
+      }
+      double moved_m = 0.0, moved_deg = 0.0;
+      for (std::size_t k = 0; k < before.size(); ++k) {
+        moved_m = std::max(
+            moved_m, (graph.nodes[k].T_w_c.translation() - before[k].second.translation()).norm());
+        moved_deg = std::max(moved_deg, MovedDeg(before[k].second, graph.nodes[k].T_w_c));
+      }
+      if (!(moved_m <= o.ba.max_global_correction_m) || !(moved_deg <= o.ba.max_correction_deg)) {
+        ++c.ba_implausible;
+        Log().warn(
+            "run: loop {} -> {} accepted, but its pose graph moved a keyframe {:.2f} m / {:.2f} "
+            "deg: not written back",
+            lc.query.value(), lc.match.value(), moved_m, moved_deg);
+        return false;
+      }
+      absorbed_poses();  // the observations of the query keyframe (and the others)
+      const KeyframeInfo match = s.store->Info(lc.match);
+      int added = 0, restored = 0;
+      for (const auto& [qi, mi] : lc.matches) {
+        const auto q = static_cast<std::size_t>(qi), m = static_cast<std::size_t>(mi);
+        if (m >= match.features.landmarks.size() || q >= loop_features.keypoints.size()) continue;
+        const LandmarkId l = match.features.landmarks[m];
+        if (!l.valid()) continue;
+        if (!landmarks.Contains(l)) {
+          // Culled (seen by the match keyframe only): back from the match keyframe's stored
+          // observation and its point, at the keyframe's current pose — where the culled
+          // landmark's BA optimum was, the single observation fitted exactly.
+          const Eigen::Vector3d& p_c = match.features.points_c[m];
+          const auto ob =
+              std::find_if(match.observations.begin(), match.observations.end(),
+                           [&](const optimization::BaObservation& b) { return b.landmark == l; });
+          if (!o.ba.cull_single_view_landmarks || !p_c.allFinite() ||
+              ob == match.observations.end())
+            continue;
+          landmarks.Set(l, match.T_w_c * p_c);
+          landmarks.AddObservation(*ob);
+          --s.landmarks_culled;
+          ++restored;
+        }
+        optimization::BaObservation ob;
+        ob.keyframe = lc.query;
+        ob.landmark = l;
+        ob.u = loop_features.keypoints[q].pt.x;
+        ob.v = loop_features.keypoints[q].pt.y;
+        const Eigen::Vector3d& p_c = loop_features.points_c[q];
+        ob.u_right = std::isfinite(p_c.z()) && p_c.z() > 0.0
+                         ? ob.u - camera.fx * camera.baseline_m / p_c.z()
+                         : NAN;
+        ob.sigma_px = o.tracker.sigma_px *
+                      std::pow(o.tracker.features.pyramid_scale, loop_features.keypoints[q].octave);
+        if (landmarks.AddObservation(ob)) ++added;
       }
       std::unordered_map<std::int64_t, Pose> correction;  // T_new * T_old^-1 per keyframe
       std::vector<std::pair<KeyframeId, Pose>> moved;
@@ -914,6 +931,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           "added, {} culled landmarks restored), pose graph moved the newest keyframe {:.2f} m",
           lc.query.value(), lc.match.value(), lc.inliers, added, restored,
           (moved.back().second.translation() - before.back().second.translation()).norm());
+      return true;
     };
     while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
       bool final = request->final;
@@ -955,7 +973,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (new_keyframes == 0 && !final) continue;  // a checkpoint request only
       s.ba_abort = false;
       since_global += new_keyframes;
-      if (loop) close_loop(*loop);
+      if (loop && !close_loop(*loop)) loop.reset();
       const bool do_global =
           loop.has_value() ||
           (final ? o.ba.global_at_end
@@ -1033,7 +1051,15 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         continue;
       }
       ++c.ba_usable;
-      s.store->SetPoses(updated);
+      // A global (or lap) BA takes seconds, and keyframes stored meanwhile chain by odometry from
+      // the snapshot's newest keyframe: they move with its correction, as after a pose graph
+      // (left where they were, their step to the solved keyframes was taken as odometry by the
+      // next loop's pose graph). A local BA is written plainly (write_back's comment).
+      if (do_global) {
+        write_back(updated, poses);
+      } else {
+        s.store->SetPoses(updated);
+      }
       // ba.covariance: the local BA's pose covariances replace the tracker's in the store (what
       // a pose-aware refresh fuses with, ALGORITHMS.md §13).
       for (const auto& kc : result.covariances) s.store->SetCovariance(kc.keyframe, kc.covariance);
