@@ -56,25 +56,34 @@ class Sorf {
   const SorfOptions& options() const { return options_; }
 
  private:
-  /// Filter on n points: keep[p] = 1 for inliers; returns the number removed.
-  std::size_t FilterPoints(const Eigen::Vector3f* points, const float* depth, std::size_t n,
-                           double fx, std::uint8_t* keep,
-                           std::vector<Eigen::Vector3i>* active_cubes);
-  SorfOptions options_;
-  // Reused between calls: an open-addressing hash table of cubes.
+  // Cube table: cells_ holds the frame's cubes densely (insertion order); slots_ is an
+  // open-addressing hash table from a cube's key to its cell, at most half full.
   struct Cell {
     std::int64_t key;
     std::int32_t count;
     float depth_sum;
-    std::uint8_t state;  // 0 empty, 1 potential, 2 active, 3 potential kept, 4 dropped component
+    std::uint8_t state;  // 1 potential, 2 active, 3 potential kept, 4 dropped component
     std::uint32_t component;
   };
-  std::vector<Cell> table_;
-  std::vector<std::int64_t> point_key_;
-  std::vector<Eigen::Vector3f> points_;  // FilterDepth's points, depths, pixels, keep flags
-  std::vector<float> depths_;
-  std::vector<int> pixels_;
-  std::vector<std::uint8_t> keep_;
+  struct Slot {
+    std::int64_t key;
+    std::uint32_t cell;
+  };
+  void ResetTable();
+  std::uint32_t CellOf(std::int64_t key);  ///< finds or inserts the cube `key`
+  std::uint32_t Find(std::int64_t key) const;
+  /// Passes 2-4 over cells_: sets keep_cell_ (1 = the cube's points stay) and the active cubes.
+  void Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes);
+
+  SorfOptions options_;
+  // Reused between calls, so a frame allocates nothing once the sizes have settled.
+  std::vector<Cell> cells_;
+  std::vector<Slot> slots_;
+  std::vector<std::uint8_t> keep_cell_;
+  std::vector<std::uint64_t> active_bits_;  // active cubes by their low 7 bits per axis
+  std::vector<std::uint32_t> point_cell_;   // Filter: the cell of each point
+  std::vector<std::uint32_t> pixel_cell_;   // FilterDepth: the cell of each pixel, or none
+  std::vector<std::int64_t> row_keys_;      // FilterDepth: the previous and this row's keys
   std::vector<float> column_x_;
   std::vector<std::uint32_t> members_;
 };
