@@ -25,12 +25,13 @@ std::int64_t Pack(std::int64_t x, std::int64_t y, std::int64_t z) {
 }
 
 // floor(x) of a cube coordinate without a libm call (the default x86-64 target has no SSE4.1
-// round instruction). x is first clamped to +-2^30 cubes (86 000 km at 8 cm; Pack keeps 21 bits
-// anyway, and NaN goes to -2^30) so that the conversion is always defined. Written as the
-// comparisons maxpd / minpd make, so that KeysOfRow's SIMD path gives the same cube.
-constexpr double kMaxCube = 1073741824.0;
+// round instruction). x is first clamped to Pack's range [-2^20, 2^20 - 1] (NaN to -2^20): the
+// conversion is always defined, and points beyond 84 km (at 8 cm) land in the border cubes
+// instead of wrapping around into the map. Written as the comparisons maxpd / minpd make, so
+// that KeysOfRow's SIMD path gives the same cube.
+constexpr double kMinCube = -static_cast<double>(kOffset), kMaxCube = kOffset - 1.0;
 inline std::int32_t CubeIndex(double x) {
-  double c = x > -kMaxCube ? x : -kMaxCube;
+  double c = x > kMinCube ? x : kMinCube;
   c = c < kMaxCube ? c : kMaxCube;
   const auto i = static_cast<std::int32_t>(c);
   return i - static_cast<std::int32_t>(c < static_cast<double>(i));
@@ -66,7 +67,7 @@ inline std::int64_t PixelKey(const RowTransform& T, float x_over_z, float y_over
 // fields: the SIMD form of CubeIndex (lanes 0-1 of the result, as 64-bit integers).
 inline __m128i CubeField2(__m128 x, __m128d inv_c) {
   __m128d d = _mm_mul_pd(_mm_cvtps_pd(x), inv_c);
-  d = _mm_max_pd(d, _mm_set1_pd(-kMaxCube));  // NaN -> -2^30, as CubeIndex
+  d = _mm_max_pd(d, _mm_set1_pd(kMinCube));  // NaN -> -2^20, as CubeIndex
   d = _mm_min_pd(d, _mm_set1_pd(kMaxCube));
   const __m128d truncated = _mm_cvtepi32_pd(_mm_cvttpd_epi32(d));
   const __m128d floored =

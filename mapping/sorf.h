@@ -27,10 +27,12 @@
 namespace dg::mapping {
 
 struct SorfOptions {
-  double cube_size_m = 0.08;      ///< cube edge c, metres (thesis: 8 cm = one 8^3 block at 1 cm)
-  double active_fraction = 0.07;  ///< share of the expected samples n_exp that makes a cube active
-  int min_points = 4;             ///< a cube never needs fewer points than this to be active
-  int min_active_neighbours = 9;  ///< n_conn: active neighbours that keep a potential cube
+  double cube_size_m = 0.08;  ///< cube edge c, metres (thesis: 8 cm = one 8^3 block at 1 cm)
+  /// share of the expected samples n_exp that makes a cube active (0.03 with 12 neighbours:
+  /// measured over clean, Kinect and stereo depth, docs/mapping.md "SORF")
+  double active_fraction = 0.03;
+  int min_points = 4;              ///< a cube never needs fewer points than this to be active
+  int min_active_neighbours = 12;  ///< n_conn: active neighbours that keep a potential cube
   int min_component_points =
       100;             ///< connected groups of kept cubes with fewer points are dropped; 0 = off
   void Check() const;  ///< throws InputError naming the key
