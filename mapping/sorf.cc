@@ -140,6 +140,13 @@ inline std::size_t BitOf(std::int64_t key) {
                   ((key >> (2 * kBits)) & kMask) - kOffset);
 }
 
+// Filter's cache of recent cubes: direct-mapped by the low bits of the three cube indices.
+constexpr std::size_t kRecent = 1024;
+inline std::size_t RecentIndex(std::int64_t key) {
+  return static_cast<std::size_t>(key ^ (key >> (kBits - 3)) ^ (key >> (2 * kBits - 6))) &
+         (kRecent - 1);
+}
+
 std::uint64_t Hash(std::int64_t key) {
   std::uint64_t h = static_cast<std::uint64_t>(key);
   h ^= h >> 33;
@@ -172,22 +179,36 @@ SorfResult Sorf::Filter(const std::vector<Eigen::Vector3f>& points, const std::v
   result.keep.resize(n);
   if (n == 0) return result;
   // Pass 1: count points per cube. Neighbouring points mostly share a cube, so the last cube is
-  // remembered.
+  // remembered; before the hash table, a small direct-mapped cache of recent cubes is tried (in
+  // an image's order it holds the cubes of the row above).
   ResetTable();
   point_cell_.resize(n);
+  recent_.assign(kRecent, Slot{kEmpty, 0});
   const double inv_c = 1.0 / options_.cube_size_m;
   std::int64_t last_key = kEmpty;
-  std::uint32_t last_cell = 0;
+  std::uint32_t last_cell = kNoCell;
+  std::int32_t run_count = 0;  // the current cell's count and depth sum, kept in registers
+  float run_depth = 0.0f;
   for (std::size_t p = 0; p < n; ++p) {
     const std::int64_t key = KeyOf(points[p], inv_c);
     if (key != last_key) {
-      last_cell = CellOf(key);
+      if (last_cell != kNoCell) {
+        cells_[last_cell].count = run_count;
+        cells_[last_cell].depth_sum = run_depth;
+      }
+      Slot& recent = recent_[RecentIndex(key)];
+      if (recent.key != key) recent = Slot{key, CellOf(key)};
+      last_cell = recent.cell;
       last_key = key;
+      run_count = cells_[last_cell].count;
+      run_depth = cells_[last_cell].depth_sum;
     }
-    ++cells_[last_cell].count;
-    cells_[last_cell].depth_sum += depth[p];
+    ++run_count;
+    run_depth += depth[p];
     point_cell_[p] = last_cell;
   }
+  cells_[last_cell].count = run_count;
+  cells_[last_cell].depth_sum = run_depth;
   Classify(fx, &result.active_cubes);
   for (std::size_t p = 0; p < n; ++p) {
     const std::uint8_t k = keep_cell_[point_cell_[p]];

@@ -84,6 +84,7 @@ class Sorf {
   std::vector<std::uint8_t> keep_cell_;
   std::vector<std::uint64_t> active_bits_;  // active cubes by their low 7 bits per axis
   std::vector<std::uint32_t> point_cell_;   // Filter: the cell of each point
+  std::vector<Slot> recent_;                // Filter: a direct-mapped cache of recent cubes
   std::vector<std::uint32_t> pixel_cell_;   // FilterDepth: the cell of each pixel, or none
   std::vector<std::int64_t> row_keys_;      // FilterDepth: the previous and this row's keys
   std::vector<float> column_x_;
