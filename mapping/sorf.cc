@@ -391,8 +391,10 @@ std::size_t Sorf::FilterDepth(cv::Mat* depth_m, const Camera& camera, const Pose
   const Eigen::Vector3f t = T_w_c.translation().cast<float>();
   const double inv_c = 1.0 / options_.cube_size_m;
   // Pass 1, fused with the unprojection: count points per cube. A pixel's cube is mostly its left
-  // or upper neighbour's, so both are tried before the hash table.
+  // or upper neighbour's, so both are tried, then Filter's cache of recent cubes, before the
+  // hash table.
   ResetTable();
+  recent_.assign(kRecent, Slot{kEmpty, 0});
   RowTransform T;
   for (int i = 0; i < 3; ++i) {
     for (int j = 0; j < 3; ++j) T.r[3 * i + j] = R(i, j);
@@ -422,7 +424,13 @@ std::size_t Sorf::FilterDepth(cv::Mat* depth_m, const Camera& camera, const Pose
           cells_[last_cell].count = run_count;
           cells_[last_cell].depth_sum = run_depth;
         }
-        last_cell = key == keys_above[u] ? cell_above[u] : CellOf(key);
+        if (key == keys_above[u]) {
+          last_cell = cell_above[u];
+        } else {
+          Slot& recent = recent_[RecentIndex(key)];
+          if (recent.key != key) recent = Slot{key, CellOf(key)};
+          last_cell = recent.cell;
+        }
         last_key = key;
         run_count = cells_[last_cell].count;
         run_depth = cells_[last_cell].depth_sum;
