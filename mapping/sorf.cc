@@ -140,7 +140,8 @@ inline std::size_t BitOf(std::int64_t key) {
                   ((key >> (2 * kBits)) & kMask) - kOffset);
 }
 
-// Filter's cache of recent cubes: direct-mapped by the low bits of the three cube indices.
+// Pass 1's cache of recent cubes (Filter, FilterDepth): direct-mapped by a mix of the low bits
+// of the three cube indices.
 constexpr std::size_t kRecent = 1024;
 inline std::size_t RecentIndex(std::int64_t key) {
   return static_cast<std::size_t>(key ^ (key >> (kBits - 3)) ^ (key >> (2 * kBits - 6))) &
@@ -257,7 +258,7 @@ std::uint32_t Sorf::CellOf(std::int64_t key) {
 }
 
 void Sorf::Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes) {
-  // Pass 2: active or potential, by the density-scaled threshold.
+  // Pass 2 (ALGORITHMS.md §6, step 2): active or potential, by the density-scaled threshold.
   if (active_bits_.empty()) active_bits_.assign(kBitWords, 0);
   const double cf = options_.cube_size_m * fx;
   for (Cell& cell : cells_) {
@@ -275,10 +276,10 @@ void Sorf::Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes) {
     const std::size_t b = BitIndex(x, y, z);
     return static_cast<int>((active_bits_[b >> 6] >> (b & 63)) & 1);
   };
-  // Pass 3: a potential cube survives with enough active neighbours. The bit set holds every
-  // active cube (and aliases 128 cubes apart), so its count is an upper bound: most potential
-  // cubes (isolated outliers) fail on it without touching the hash table; the others are counted
-  // exactly, stopping once enough neighbours are active.
+  // Pass 3 (§6, step 3): a potential cube survives with enough active neighbours. The bit set
+  // holds every active cube (and their aliases 128 cubes apart), so its count is an upper bound:
+  // the cube of an isolated outlier fails on it without touching the hash table; the others are
+  // counted exactly, stopping once enough neighbours are active.
   const int need = options_.min_active_neighbours;
   for (Cell& cell : cells_) {
     if (cell.state != 1) continue;
@@ -313,7 +314,8 @@ void Sorf::Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes) {
       active_bits_[b >> 6] &= ~(std::uint64_t{1} << (b & 63));
     }
   }
-  // Pass 4: drop 26-connected groups of kept cubes that hold few points.
+  // Pass 4 (our step 4, docs/mapping.md "SORF"): drop 26-connected groups of kept cubes that hold
+  // few points.
   auto kept = [](const Cell& c) { return c.state == 2 || c.state == 3; };
   if (options_.min_component_points > 0) {
     // A cube holding min_component_points itself is in a big enough group: no search. From every

@@ -45,7 +45,8 @@ struct SorfResult {
 };
 
 /// Filters one frame. `points_w` are world points, `depth_m` their depth along the camera's
-/// optical axis (same count), `fx_px` the camera's focal length. Runs in O(n), one thread.
+/// optical axis (same count), `fx_px` the camera's focal length. Runs in O(n), one thread. Keeps
+/// its buffers between calls, so one Sorf serves one thread at a time.
 class Sorf {
  public:
   explicit Sorf(const SorfOptions& options);
@@ -72,8 +73,8 @@ class Sorf {
     std::uint32_t cell;
   };
   void ResetTable();
-  std::uint32_t CellOf(std::int64_t key);  ///< finds or inserts the cube `key`
-  std::uint32_t Find(std::int64_t key) const;
+  std::uint32_t CellOf(std::int64_t key);      ///< finds or inserts the cube `key`
+  std::uint32_t Find(std::int64_t key) const;  ///< the cube's cell, or UINT32_MAX
   /// Passes 2-4 over cells_: sets keep_cell_ (1 = the cube's points stay) and the active cubes.
   void Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes);
 
@@ -84,7 +85,7 @@ class Sorf {
   std::vector<std::uint8_t> keep_cell_;
   std::vector<std::uint64_t> active_bits_;  // active cubes by their low 7 bits per axis
   std::vector<std::uint32_t> point_cell_;   // Filter: the cell of each point
-  std::vector<Slot> recent_;                // Filter: a direct-mapped cache of recent cubes
+  std::vector<Slot> recent_;                // pass 1: a direct-mapped cache of recent cubes
   std::vector<std::uint32_t> pixel_cell_;   // FilterDepth: the cell of each pixel, or none
   std::vector<std::int64_t> row_keys_;      // FilterDepth: the previous and this row's keys
   std::vector<float> column_x_;
