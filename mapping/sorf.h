@@ -27,10 +27,12 @@
 namespace dg::mapping {
 
 struct SorfOptions {
-  double cube_size_m = 0.08;      ///< cube edge c, metres (thesis: 8 cm = one 8^3 block at 1 cm)
-  double active_fraction = 0.07;  ///< share of the expected samples n_exp that makes a cube active
-  int min_points = 4;             ///< a cube never needs fewer points than this to be active
-  int min_active_neighbours = 9;  ///< n_conn: active neighbours that keep a potential cube
+  double cube_size_m = 0.08;  ///< cube edge c, metres (thesis: 8 cm = one 8^3 block at 1 cm)
+  /// share of the expected samples n_exp that makes a cube active (0.03 with 12 neighbours:
+  /// measured over clean, Kinect and stereo depth, docs/mapping.md "SORF")
+  double active_fraction = 0.03;
+  int min_points = 4;              ///< a cube never needs fewer points than this to be active
+  int min_active_neighbours = 12;  ///< n_conn: active neighbours that keep a potential cube
   int min_component_points =
       100;             ///< connected groups of kept cubes with fewer points are dropped; 0 = off
   void Check() const;  ///< throws InputError naming the key
@@ -43,7 +45,8 @@ struct SorfResult {
 };
 
 /// Filters one frame. `points_w` are world points, `depth_m` their depth along the camera's
-/// optical axis (same count), `fx_px` the camera's focal length. Runs in O(n), one thread.
+/// optical axis (same count), `fx_px` the camera's focal length. Runs in O(n), one thread. Keeps
+/// its buffers between calls, so one Sorf serves one thread at a time.
 class Sorf {
  public:
   explicit Sorf(const SorfOptions& options);
@@ -56,25 +59,35 @@ class Sorf {
   const SorfOptions& options() const { return options_; }
 
  private:
-  /// Filter on n points: keep[p] = 1 for inliers; returns the number removed.
-  std::size_t FilterPoints(const Eigen::Vector3f* points, const float* depth, std::size_t n,
-                           double fx, std::uint8_t* keep,
-                           std::vector<Eigen::Vector3i>* active_cubes);
-  SorfOptions options_;
-  // Reused between calls: an open-addressing hash table of cubes.
+  // Cube table: cells_ holds the frame's cubes densely (insertion order); slots_ is an
+  // open-addressing hash table from a cube's key to its cell, at most half full.
   struct Cell {
     std::int64_t key;
     std::int32_t count;
     float depth_sum;
-    std::uint8_t state;  // 0 empty, 1 potential, 2 active, 3 potential kept, 4 dropped component
+    std::uint8_t state;  // 1 potential, 2 active, 3 potential kept, 4 dropped component
     std::uint32_t component;
   };
-  std::vector<Cell> table_;
-  std::vector<std::int64_t> point_key_;
-  std::vector<Eigen::Vector3f> points_;  // FilterDepth's points, depths, pixels, keep flags
-  std::vector<float> depths_;
-  std::vector<int> pixels_;
-  std::vector<std::uint8_t> keep_;
+  struct Slot {
+    std::int64_t key;
+    std::uint32_t cell;
+  };
+  void ResetTable();
+  std::uint32_t CellOf(std::int64_t key);      ///< finds or inserts the cube `key`
+  std::uint32_t Find(std::int64_t key) const;  ///< the cube's cell, or UINT32_MAX
+  /// Passes 2-4 over cells_: sets keep_cell_ (1 = the cube's points stay) and the active cubes.
+  void Classify(double fx, std::vector<Eigen::Vector3i>* active_cubes);
+
+  SorfOptions options_;
+  // Reused between calls, so a frame allocates nothing once the sizes have settled.
+  std::vector<Cell> cells_;
+  std::vector<Slot> slots_;
+  std::vector<std::uint8_t> keep_cell_;
+  std::vector<std::uint64_t> active_bits_;  // active cubes by their low 7 bits per axis
+  std::vector<std::uint32_t> point_cell_;   // Filter: the cell of each point
+  std::vector<Slot> recent_;                // pass 1: a direct-mapped cache of recent cubes
+  std::vector<std::uint32_t> pixel_cell_;   // FilterDepth: the cell of each pixel, or none
+  std::vector<std::int64_t> row_keys_;      // FilterDepth: the previous and this row's keys
   std::vector<float> column_x_;
   std::vector<std::uint32_t> members_;
 };
