@@ -799,11 +799,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         s.landmarks_culled += landmarks.CullSingleView(poses[cull_next].first);
     };
 
-    // Writes a loop closure's or a global BA's poses back. Keyframes added after the snapshot chain
-    // from its newest keyframe by odometry: they move with that keyframe's correction, under
-    // pose_mutex. Local BA results are written without this: the newest keyframe is the least
-    // constrained one, and passing its correction on fed back into the next solves (a 500-frame
-    // walk diverged by 160 m; without it the BA tracks the odometry within 3 m).
+    // Writes a loop closure's poses back. Keyframes added after the snapshot chain from its newest
+    // keyframe by odometry: they move with that keyframe's correction, under pose_mutex. Local
+    // BA results are written without this: the newest keyframe is the least constrained one, and
+    // passing its correction on fed back into the next solves (a 500-frame walk diverged by
+    // 160 m; without it the BA tracks the odometry within 3 m).
     auto write_back = [&](const std::vector<std::pair<KeyframeId, Pose>>& solved,
                           const std::vector<std::pair<KeyframeId, Pose>>& snapshot) {
       std::lock_guard<std::mutex> lock(s.pose_mutex);
@@ -819,67 +819,11 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.store->SetPoses(all);
     };
 
-    // An accepted loop: a pose graph moves every keyframe; when it is usable and plausible the
-    // query keyframe observes the match keyframe's landmarks (the verification's inlier pairs),
-    // landmarks follow the keyframe that first observed them, and the global BA that follows
-    // refines it all (true). A pose graph that failed or moved a keyframe more than
-    // ba.max_global_correction_m / ba.max_correction_deg changes nothing (false): the run of
-    // 2026-12-21 where one did ("11 laps") diverged by 1 km within four loops.
+    // An accepted loop: the query keyframe observes the match keyframe's landmarks (the
+    // verification's inlier pairs), a pose graph moves every keyframe, landmarks follow the
+    // keyframe that first observed them; the global BA that follows refines it all.
     auto close_loop = [&](const tracking::LoopCandidate& lc) {
       const auto t0 = Clock::now();
-      // Pose graph over every keyframe: sequential edges from the current poses, the loop edge.
-      const std::vector<std::pair<KeyframeId, Pose>> before = s.store->Poses();
-      optimization::PoseGraphProblem graph;
-      for (std::size_t k = 0; k < before.size(); ++k) {
-        graph.nodes.push_back({before[k].first, before[k].second, k == 0});
-      }
-      // Sequential edges: sigmas grow with the distance between the keyframes (odometry drift
-      // is per metre: loop.translation_sigma_per_m, loop.rotation_sigma_rad_per_m), with floors.
-      auto sequential_information = [&](double distance_m) {
-        const double st =
-            std::max(o.loop.min_translation_sigma_m, o.loop.translation_sigma_per_m * distance_m);
-        const double sr =
-            std::max(o.loop.min_rotation_sigma_rad, o.loop.rotation_sigma_rad_per_m * distance_m);
-        Matrix6d information = Matrix6d::Zero();
-        information.diagonal() << Eigen::Vector3d::Constant(1.0 / (sr * sr)),
-            Eigen::Vector3d::Constant(1.0 / (st * st));
-        return information;
-      };
-      for (std::size_t k = 1; k < before.size(); ++k) {
-        const Pose T_prev_k = before[k - 1].second.inverse() * before[k].second;
-        graph.edges.push_back({before[k - 1].first, before[k].first, T_prev_k,
-                               sequential_information(T_prev_k.translation().norm())});
-      }
-      Matrix6d loop_information = sequential_information(0.0);
-      if (lc.covariance_ok) {
-        const Eigen::LDLT<Matrix6d> ldlt(lc.covariance);
-        if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
-          loop_information = ldlt.solve(Matrix6d::Identity());
-          loop_information = 0.5 * (loop_information + loop_information.transpose());
-        }
-      }
-      graph.edges.push_back({lc.match, lc.query, lc.T_match_query, loop_information});
-      const optimization::PoseGraphSummary summary = pose_graph.Solve(&graph);
-      s.ba_times.Add("pose_graph", MsSince(t0));
-      if (!summary.usable) {
-        Log().warn("run: loop {} -> {} accepted, but the pose graph failed", lc.query.value(),
-                   lc.match.value());
-        return false;
-      }
-      double moved_m = 0.0, moved_deg = 0.0;
-      for (std::size_t k = 0; k < before.size(); ++k) {
-        moved_m = std::max(
-            moved_m, (graph.nodes[k].T_w_c.translation() - before[k].second.translation()).norm());
-        moved_deg = std::max(moved_deg, MovedDeg(before[k].second, graph.nodes[k].T_w_c));
-      }
-      if (!(moved_m <= o.ba.max_global_correction_m) || !(moved_deg <= o.ba.max_correction_deg)) {
-        ++c.ba_implausible;
-        Log().warn(
-            "run: loop {} -> {} accepted, but its pose graph moved a keyframe {:.2f} m / {:.2f} "
-            "deg: not written back",
-            lc.query.value(), lc.match.value(), moved_m, moved_deg);
-        return false;
-      }
       absorbed_poses();  // the observations of the query keyframe (and the others)
       const KeyframeInfo match = s.store->Info(lc.match);
       int added = 0, restored = 0;
@@ -917,6 +861,45 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                       std::pow(o.tracker.features.pyramid_scale, loop_features.keypoints[q].octave);
         if (landmarks.AddObservation(ob)) ++added;
       }
+      // Pose graph over every keyframe: sequential edges from the current poses, the loop edge.
+      const std::vector<std::pair<KeyframeId, Pose>> before = s.store->Poses();
+      optimization::PoseGraphProblem graph;
+      for (std::size_t k = 0; k < before.size(); ++k) {
+        graph.nodes.push_back({before[k].first, before[k].second, k == 0});
+      }
+      // Sequential edges: sigmas grow with the distance between the keyframes (odometry drift
+      // is per metre: loop.translation_sigma_per_m, loop.rotation_sigma_rad_per_m), with floors.
+      auto sequential_information = [&](double distance_m) {
+        const double st =
+            std::max(o.loop.min_translation_sigma_m, o.loop.translation_sigma_per_m * distance_m);
+        const double sr =
+            std::max(o.loop.min_rotation_sigma_rad, o.loop.rotation_sigma_rad_per_m * distance_m);
+        Matrix6d information = Matrix6d::Zero();
+        information.diagonal() << Eigen::Vector3d::Constant(1.0 / (sr * sr)),
+            Eigen::Vector3d::Constant(1.0 / (st * st));
+        return information;
+      };
+      for (std::size_t k = 1; k < before.size(); ++k) {
+        const Pose T_prev_k = before[k - 1].second.inverse() * before[k].second;
+        graph.edges.push_back({before[k - 1].first, before[k].first, T_prev_k,
+                               sequential_information(T_prev_k.translation().norm())});
+      }
+      Matrix6d loop_information = sequential_information(0.0);
+      if (lc.covariance_ok) {
+        const Eigen::LDLT<Matrix6d> ldlt(lc.covariance);
+        if (ldlt.info() == Eigen::Success && ldlt.isPositive()) {
+          loop_information = ldlt.solve(Matrix6d::Identity());
+          loop_information = 0.5 * (loop_information + loop_information.transpose());
+        }
+      }
+      graph.edges.push_back({lc.match, lc.query, lc.T_match_query, loop_information});
+      const optimization::PoseGraphSummary summary = pose_graph.Solve(&graph);
+      s.ba_times.Add("pose_graph", MsSince(t0));
+      if (!summary.usable) {
+        Log().warn("run: loop {} -> {} accepted, but the pose graph failed", lc.query.value(),
+                   lc.match.value());
+        return;
+      }
       std::unordered_map<std::int64_t, Pose> correction;  // T_new * T_old^-1 per keyframe
       std::vector<std::pair<KeyframeId, Pose>> moved;
       for (std::size_t k = 0; k < before.size(); ++k) {
@@ -931,7 +914,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           "added, {} culled landmarks restored), pose graph moved the newest keyframe {:.2f} m",
           lc.query.value(), lc.match.value(), lc.inliers, added, restored,
           (moved.back().second.translation() - before.back().second.translation()).norm());
-      return true;
     };
     while (std::optional<BaRequest> request = s.ba_requests.Pop()) {
       bool final = request->final;
@@ -973,7 +955,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (new_keyframes == 0 && !final) continue;  // a checkpoint request only
       s.ba_abort = false;
       since_global += new_keyframes;
-      if (loop && !close_loop(*loop)) loop.reset();
+      if (loop) close_loop(*loop);
       const bool do_global =
           loop.has_value() ||
           (final ? o.ba.global_at_end
@@ -1051,15 +1033,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         continue;
       }
       ++c.ba_usable;
-      // A global (or lap) BA takes seconds, and keyframes stored meanwhile chain by odometry from
-      // the snapshot's newest keyframe: they move with its correction, as after a pose graph
-      // (left where they were, their step to the solved keyframes was taken as odometry by the
-      // next loop's pose graph). A local BA is written plainly (write_back's comment).
-      if (do_global) {
-        write_back(updated, poses);
-      } else {
-        s.store->SetPoses(updated);
-      }
+      s.store->SetPoses(updated);
       // ba.covariance: the local BA's pose covariances replace the tracker's in the store (what
       // a pose-aware refresh fuses with, ALGORITHMS.md §13).
       for (const auto& kc : result.covariances) s.store->SetCovariance(kc.keyframe, kc.covariance);
