@@ -50,10 +50,10 @@ std::vector<ConfigKey> MappingConfigSchema() {
        "depth filters before fusion, applied in order: none, or a comma list of sorf (§6), "
        "support (§7), tvr (thesis §6.2), e.g. support,tvr"},
       {"sorf.cube_size_m", T::kDouble, "0.08", "SORF cube edge, metres"},
-      {"sorf.active_fraction", T::kDouble, "0.07",
+      {"sorf.active_fraction", T::kDouble, "0.03",
        "SORF: share of expected samples that makes a cube active"},
       {"sorf.min_points", T::kInt, "4", "SORF: least points of an active cube"},
-      {"sorf.min_active_neighbours", T::kInt, "9",
+      {"sorf.min_active_neighbours", T::kInt, "12",
        "SORF: active neighbours that keep a potential cube"},
       {"sorf.min_component_points", T::kInt, "100",
        "SORF: connected groups with fewer points are dropped"},

@@ -83,7 +83,7 @@ struct BaThreadOptions {
   /// observation of a landmark is fitted exactly by the landmark and constrains no pose. On the
   /// 5 000-frame laps run they are 84 % of the landmarks (docs/benchmarks.md "11 laps"). A loop
   /// closure that matches one brings it back from the match keyframe's stored observation.
-  bool cull_single_view_landmarks = true;
+  bool cull_single_view_landmarks = false;
   void Check() const;
 };
 

@@ -80,7 +80,7 @@ std::vector<ConfigKey> RunConfigSchema() {
        "store; a pose-aware refresh fuses with it instead of the tracker's"},
       {"ba.abort_keeps_progress", T::kBool, "true",
        "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},
-      {"ba.cull_single_view_landmarks", T::kBool, "true",
+      {"ba.cull_single_view_landmarks", T::kBool, "false",
        "landmarks seen by one keyframe leave the BA once no new keyframe can see them "
        "(lossless; bounds the BA state and the global BA)"},
       {"loop.enabled", T::kBool, "true",
