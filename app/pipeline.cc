@@ -755,6 +755,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       detector->SetFeatureSource([&s](KeyframeId id) { return s.store->Info(id).features; });
     }
     tracking::KeyframeFeatures loop_features;  // the query keyframe's, of the newest loop
+    // The loops accepted so far, as pose-graph edges (a resumed run starts without the earlier
+    // ones: its poses carry them).
+    std::vector<optimization::PoseGraphEdge> loop_edges;
     const optimization::PoseGraphOptimizer pose_graph(o.loop.pose_graph);
     if (s.resumed_ba) {
       // Resuming: the checkpoint's landmarks; observations are read from the store as usual;
@@ -892,12 +895,17 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           loop_information = 0.5 * (loop_information + loop_information.transpose());
         }
       }
-      graph.edges.push_back({lc.match, lc.query, lc.T_match_query, loop_information});
+      // Every loop accepted before stays an edge: with only the new one, a loop to a place many
+      // laps back bent the laps between, which earlier loops had aligned, and the next loops to
+      // them disagreed (a 5 000-frame laps run diverged by 1 km within four loops).
+      loop_edges.push_back({lc.match, lc.query, lc.T_match_query, loop_information});
+      graph.edges.insert(graph.edges.end(), loop_edges.begin(), loop_edges.end());
       const optimization::PoseGraphSummary summary = pose_graph.Solve(&graph);
       s.ba_times.Add("pose_graph", MsSince(t0));
       if (!summary.usable) {
         Log().warn("run: loop {} -> {} accepted, but the pose graph failed", lc.query.value(),
                    lc.match.value());
+        loop_edges.pop_back();
         return;
       }
       std::unordered_map<std::int64_t, Pose> correction;  // T_new * T_old^-1 per keyframe
