@@ -81,8 +81,9 @@ struct BaThreadOptions {
   /// the tracker's map.max_unseen_frames (no new keyframe can observe them any more), are dropped
   /// from the BA thread's state and from every later solve. Lossless for the BA: one keyframe's
   /// observation of a landmark is fitted exactly by the landmark and constrains no pose. On the
-  /// 5 000-frame laps run they are 84 % of the landmarks (docs/benchmarks.md "11 laps"). A loop
-  /// closure that matches one brings it back from the match keyframe's stored observation.
+  /// 5 000-frame laps run they are 64 % of the landmarks (docs/benchmarks.md "11 laps"). A loop
+  /// closure that matches one brings it back from the match keyframe's stored observation. Off
+  /// by default: three of four laps runs with it diverged through their loops, cause not found.
   bool cull_single_view_landmarks = false;
   void Check() const;
 };
