@@ -15,7 +15,6 @@
 #include <optional>
 #include <thread>
 #include <unordered_map>
-#include <unordered_set>
 
 #include "app/ba_landmarks.h"
 #include "app/bounded_queue.h"
