@@ -51,13 +51,29 @@ std::size_t BaLandmarks::CullSingleView(KeyframeId keyframe) {
   return culled;
 }
 
+std::vector<std::pair<std::size_t, std::size_t>> GlobalBaChunks(std::size_t keyframes,
+                                                                std::size_t max_keyframes) {
+  if (max_keyframes == 0 || keyframes <= max_keyframes) return {{0, keyframes}};
+  const std::size_t stride = std::max<std::size_t>(1, max_keyframes / 2);
+  std::vector<std::pair<std::size_t, std::size_t>> chunks;
+  for (std::size_t begin = 0;; begin += stride) {
+    const std::size_t end = std::min(begin + max_keyframes, keyframes);
+    chunks.emplace_back(begin, end);
+    if (end == keyframes) break;
+  }
+  return chunks;
+}
+
 optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<KeyframeId, Pose>>& poses,
                                              std::size_t first_free,
-                                             const optimization::PinholeParams& camera) const {
+                                             const optimization::PinholeParams& camera,
+                                             std::size_t end_free) const {
   optimization::BaProblem problem;
   problem.camera = camera;
+  const bool bounded = end_free > 0;
+  const std::size_t end = bounded ? std::min(end_free, poses.size()) : poses.size();
   std::unordered_set<std::int64_t> used_landmarks, used_keyframes;
-  for (std::size_t k = first_free; k < poses.size(); ++k) {
+  for (std::size_t k = first_free; k < end; ++k) {
     used_keyframes.insert(poses[k].first.value());
     for (const auto& ob : observations_.at(poses[k].first.value())) {
       if (used_landmarks.insert(ob.landmark.value()).second) {
@@ -68,10 +84,12 @@ optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<Keyfram
   for (std::int64_t l : used_landmarks) {
     for (std::int64_t k : observers_.at(l)) used_keyframes.insert(k);
   }
-  for (std::size_t k = 0; k < poses.size(); ++k) {
+  // A chunk leaves out the keyframes after it: a sweep from the oldest has not solved them yet.
+  for (std::size_t k = 0; k < end; ++k) {
     const std::int64_t id = poses[k].first.value();
     if (!used_keyframes.count(id)) continue;
-    problem.keyframes.push_back({poses[k].first, poses[k].second, k == 0});
+    const bool fixed = k == 0 || (bounded && k < first_free);
+    problem.keyframes.push_back({poses[k].first, poses[k].second, fixed});
     for (const auto& ob : observations_.at(id)) {
       if (used_landmarks.count(ob.landmark.value())) problem.observations.push_back(ob);
     }

@@ -18,6 +18,13 @@
 
 namespace dg::pipeline {
 
+/// The free ranges [begin, end) of a global BA over `keyframes` keyframes bounded to
+/// `max_keyframes` free ones per solve (ba.global_max_keyframes): one range when it fits (or
+/// max_keyframes is 0), else overlapping chunks of max_keyframes, stride max_keyframes / 2, oldest
+/// first, the last one ending at the newest.
+std::vector<std::pair<std::size_t, std::size_t>> GlobalBaChunks(std::size_t keyframes,
+                                                                std::size_t max_keyframes);
+
 class BaLandmarks {
  public:
   /// Adds a landmark or moves it (map frame, metres).
@@ -39,12 +46,17 @@ class BaLandmarks {
   /// pose: dropping it changes no solve). Returns how many landmarks went.
   std::size_t CullSingleView(KeyframeId keyframe);
 
-  /// The problem over `poses` (oldest first, every one added): poses[first_free..] and the
-  /// landmarks they observe, plus every other keyframe observing one of those, in pose order;
-  /// poses[0] is marked fixed (the gauge). The adjuster holds the keyframes outside its window.
+  /// The problem over `poses` (oldest first, every one added): poses[first_free, end_free) (to
+  /// the end when end_free is 0) and the landmarks they observe, plus every other keyframe
+  /// observing one of those, in pose order; poses[0] is marked fixed (the gauge). With end_free
+  /// (a chunk of the bounded global BA, GlobalBaChunks) the keyframes before the chunk are marked
+  /// fixed and those after it are left out: a sweep from the oldest has not solved them yet, and
+  /// holding them at their unsolved poses pulled a chunked solve 0.13 m off the one-shot solve
+  /// of the same problem (test BaLandmarks.ChunkedGlobalBaMatchesOneGlobalSolve: 2 mm without
+  /// them). Without end_free the adjuster's window holds the older keyframes.
   optimization::BaProblem Problem(const std::vector<std::pair<KeyframeId, Pose>>& poses,
-                                  std::size_t first_free,
-                                  const optimization::PinholeParams& camera) const;
+                                  std::size_t first_free, const optimization::PinholeParams& camera,
+                                  std::size_t end_free = 0) const;
   /// Takes a solved problem's landmark positions.
   void Update(const optimization::BaProblem& solved);
   /// Moves each landmark with `correction` (T_new T_old^-1, by keyframe id) of the first keyframe

@@ -40,6 +40,9 @@ void BaThreadOptions::Check() const {
   if (global_every_keyframes < 0) {
     throw InputError(ErrorContext{"", 0, "ba.global_every_keyframes"}, "must be >= 0");
   }
+  if (global_max_keyframes < 0 || global_max_keyframes == 1) {
+    throw InputError(ErrorContext{"", 0, "ba.global_max_keyframes"}, "must be 0 or >= 2");
+  }
   local.Check();
   global.Check();
 }
@@ -57,6 +60,9 @@ void LoopOptions::Check() const {
   }
   if (ba_window_margin_keyframes < 0) {
     throw InputError(ErrorContext{"", 0, "loop.ba_window_margin_keyframes"}, "must be >= 0");
+  }
+  if (ba_max_keyframes < 0) {
+    throw InputError(ErrorContext{"", 0, "loop.ba_max_keyframes"}, "must be >= 0");
   }
   detector.Check();
   pose_graph.Check();
@@ -987,86 +993,110 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
             0, (match - poses.begin()) - o.loop.ba_window_margin_keyframes));
         window = from > 0 ? static_cast<int>(poses.size() - from) : 0;
       }
-      const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
-                                         ? poses.size() - static_cast<std::size_t>(window)
-                                         : 0;
-      optimization::BaProblem problem = landmarks.Problem(poses, first_free, camera);
-      s.ba_running = true;
-      const auto t0 = Clock::now();
-      optimization::BaResult result;
-      if (do_global && window > 0) {
-        optimization::BaOptions lap = o.ba.global;
-        lap.local_window_keyframes = window;
-        result = optimization::BundleAdjuster(lap).Solve(&problem, &s.ba_abort);
-      } else {
-        result = (do_global ? global : local).Solve(&problem, final ? nullptr : &s.ba_abort);
-      }
-      s.ba_times.Add(do_global ? "ba_global" : "ba", MsSince(t0));
-      s.ba_running = false;
-      ++c.ba_runs;
-      ++s.ba_runs;
-      // Memory of this thread's state every 10th solve (the estimate walks every landmark).
-      if (c.ba_runs % 10 == 1) {
-        s.ba_state_mb = BytesToMb(static_cast<double>(landmarks.MemoryBytes()));
-        if (detector) s.loop_detector_mb = BytesToMb(static_cast<double>(detector->MemoryBytes()));
-      }
+      // One solve over poses[first_free, end_free) (end_free 0: to the newest) and its write-back.
+      auto solve = [&](const std::vector<std::pair<KeyframeId, Pose>>& poses,
+                       std::size_t first_free, std::size_t end_free) {
+        optimization::BaProblem problem = landmarks.Problem(poses, first_free, camera, end_free);
+        s.ba_running = true;
+        const auto t0 = Clock::now();
+        optimization::BaResult result;
+        if (do_global && window > 0) {
+          optimization::BaOptions lap = o.ba.global;
+          lap.local_window_keyframes = window;
+          result = optimization::BundleAdjuster(lap).Solve(&problem, &s.ba_abort);
+        } else {
+          result = (do_global ? global : local).Solve(&problem, final ? nullptr : &s.ba_abort);
+        }
+        s.ba_times.Add(do_global ? "ba_global" : "ba", MsSince(t0));
+        s.ba_running = false;
+        ++c.ba_runs;
+        ++s.ba_runs;
+        // Memory of this thread's state every 10th solve (the estimate walks every landmark).
+        if (c.ba_runs % 10 == 1) {
+          s.ba_state_mb = BytesToMb(static_cast<double>(landmarks.MemoryBytes()));
+          if (detector)
+            s.loop_detector_mb = BytesToMb(static_cast<double>(detector->MemoryBytes()));
+        }
+        if (result.summary.termination == optimization::SolveTermination::kAborted) ++c.ba_aborted;
+        if (!result.summary.usable) return;
+        std::vector<std::pair<KeyframeId, Pose>> updated;
+        double moved_m = 0.0, moved_deg = 0.0;
+        {
+          std::unordered_map<std::int64_t, Pose> before;
+          for (const auto& [id, pose] : poses) before[id.value()] = pose;
+          for (std::size_t k = 0; k < problem.keyframes.size(); ++k) {
+            const auto& kf = problem.keyframes[k];
+            if (kf.fixed) continue;
+            updated.emplace_back(kf.id, kf.T_w_c);
+            const Pose& b = before.at(kf.id.value());
+            moved_m = std::max(moved_m, (kf.T_w_c.translation() - b.translation()).norm());
+            moved_deg = std::max(moved_deg, MovedDeg(b, kf.T_w_c));
+          }
+        }
+        // A solve that moved a keyframe implausibly far (a diverged problem, seen once as a 44 km
+        // jump on a 5000-frame walk) is not written back.
+        const double max_m = do_global ? o.ba.max_global_correction_m : o.ba.max_local_correction_m;
+        if (!(moved_m <= max_m) || !(moved_deg <= o.ba.max_correction_deg)) {
+          ++c.ba_implausible;
+          Log().warn("run: {} BA moved a keyframe {:.2f} m / {:.2f} deg: not written back",
+                     do_global ? "global" : "local", moved_m, moved_deg);
+          return;
+        }
+        ++c.ba_usable;
+        s.store->SetPoses(updated);
+        // ba.covariance: the local BA's pose covariances replace the tracker's in the store (what
+        // a pose-aware refresh fuses with, ALGORITHMS.md §13).
+        for (const auto& kc : result.covariances)
+          s.store->SetCovariance(kc.keyframe, kc.covariance);
+        c.ba_covariances += result.covariances.size();
+        landmarks.Update(problem);
+        if (o.ba.correct_tracker) {
+          // The tracker tracks the next frames against the solved landmarks, expressed in its
+          // odometry frame through the snapshot's newest keyframe (the one its current pose chains
+          // from): T_o_w = T_o_k T_w_k^-1 with the solved T_w_k. Without this the tracker keeps
+          // its own unrefined map and the odometry drifts as if there were no BA.
+          const KeyframeId newest = poses.back().first;
+          Pose T_w_newest = poses.back().second;
+          for (const auto& [id, pose] : updated) {
+            if (id == newest) T_w_newest = pose;
+          }
+          const auto it = T_o_k.find(newest.value());
+          if (it != T_o_k.end()) {
+            const Pose T_o_w = it->second * T_w_newest.inverse();
+            std::vector<tracking::NewLandmark> fix;
+            fix.reserve(problem.landmarks.size());
+            for (const auto& l : problem.landmarks) fix.push_back({l.id, T_o_w * l.p_w});
+            std::lock_guard<std::mutex> lock(s.tracker_fix_mutex);
+            s.tracker_fix.insert(s.tracker_fix.end(), fix.begin(), fix.end());
+          }
+        }
+        if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
+      };
       if (do_global) {
         ++c.global_ba_runs;
         since_global = 0;
       }
-      if (result.summary.termination == optimization::SolveTermination::kAborted) ++c.ba_aborted;
-      if (!result.summary.usable) continue;
-      std::vector<std::pair<KeyframeId, Pose>> updated;
-      double moved_m = 0.0, moved_deg = 0.0;
-      {
-        std::unordered_map<std::int64_t, Pose> before;
-        for (const auto& [id, pose] : poses) before[id.value()] = pose;
-        for (std::size_t k = 0; k < problem.keyframes.size(); ++k) {
-          const auto& kf = problem.keyframes[k];
-          if (kf.fixed) continue;
-          updated.emplace_back(kf.id, kf.T_w_c);
-          const Pose& b = before.at(kf.id.value());
-          moved_m = std::max(moved_m, (kf.T_w_c.translation() - b.translation()).norm());
-          moved_deg = std::max(moved_deg, MovedDeg(b, kf.T_w_c));
+      const auto max_keyframes = static_cast<std::size_t>(o.ba.global_max_keyframes);
+      if (do_global && window == 0 && max_keyframes > 0 && poses.size() > max_keyframes) {
+        // A global BA over more keyframes than ba.global_max_keyframes runs as overlapping chunks
+        // of that many free keyframes, oldest first (each starts from the poses and landmarks
+        // the previous chunks solved; the rest fixed): its memory is a chunk's, not the run's.
+        for (const auto& [begin, end] : GlobalBaChunks(poses.size(), max_keyframes)) {
+          solve(begin == 0 ? poses : absorbed_poses(), begin, end);
+          if (!final && s.ba_abort) break;  // a new keyframe waits
         }
-      }
-      // A solve that moved a keyframe implausibly far (a diverged problem, seen once as a 44 km
-      // jump on a 5000-frame walk) is not written back.
-      const double max_m = do_global ? o.ba.max_global_correction_m : o.ba.max_local_correction_m;
-      if (!(moved_m <= max_m) || !(moved_deg <= o.ba.max_correction_deg)) {
-        ++c.ba_implausible;
-        Log().warn("run: {} BA moved a keyframe {:.2f} m / {:.2f} deg: not written back",
-                   do_global ? "global" : "local", moved_m, moved_deg);
-        continue;
-      }
-      ++c.ba_usable;
-      s.store->SetPoses(updated);
-      // ba.covariance: the local BA's pose covariances replace the tracker's in the store (what
-      // a pose-aware refresh fuses with, ALGORITHMS.md §13).
-      for (const auto& kc : result.covariances) s.store->SetCovariance(kc.keyframe, kc.covariance);
-      c.ba_covariances += result.covariances.size();
-      landmarks.Update(problem);
-      if (o.ba.correct_tracker) {
-        // The tracker tracks the next frames against the solved landmarks, expressed in its
-        // odometry frame through the snapshot's newest keyframe (the one its current pose chains
-        // from): T_o_w = T_o_k T_w_k^-1 with the solved T_w_k. Without this the tracker keeps
-        // its own unrefined map and the odometry drifts as if there were no BA.
-        const KeyframeId newest = poses.back().first;
-        Pose T_w_newest = poses.back().second;
-        for (const auto& [id, pose] : updated) {
-          if (id == newest) T_w_newest = pose;
+      } else {
+        if (window > 0 && o.loop.ba_max_keyframes > 0 && do_global) {
+          // The BA after a loop to a place far back frees at most loop.ba_max_keyframes.
+          window = std::min(window, o.loop.ba_max_keyframes);
         }
-        const auto it = T_o_k.find(newest.value());
-        if (it != T_o_k.end()) {
-          const Pose T_o_w = it->second * T_w_newest.inverse();
-          std::vector<tracking::NewLandmark> fix;
-          fix.reserve(problem.landmarks.size());
-          for (const auto& l : problem.landmarks) fix.push_back({l.id, T_o_w * l.p_w});
-          std::lock_guard<std::mutex> lock(s.tracker_fix_mutex);
-          s.tracker_fix.insert(s.tracker_fix.end(), fix.begin(), fix.end());
-        }
+        const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
+                                           ? poses.size() - static_cast<std::size_t>(window)
+                                           : 0;
+        solve(poses, first_free, 0);
       }
-      if (o.refresh.enabled && !final) s.refresh_requests.Push(RefreshRequest{false});
+      // A global solve's memory back to the system: the RSS is what a user's budget sees.
+      if (do_global) ReleaseFreeHeap();
     }
     s.landmarks = landmarks.size();
     const BaLandmarks::TrackStats t = landmarks.Tracks(s.landmarks_culled);

@@ -65,6 +65,10 @@ struct BaThreadOptions {
   int global_every_keyframes = 0;
   /// A global BA after the last frame, before the final refresh.
   bool global_at_end = true;
+  /// A global BA over more keyframes than this runs as overlapping chunks of this many free
+  /// keyframes (stride half of it), oldest first, the others fixed: its memory stops growing with
+  /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe.
+  int global_max_keyframes = 1000;
   optimization::BaOptions global;
   /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
   /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker). Off by
@@ -111,6 +115,9 @@ struct LoopOptions {
   /// p50); on a single loop the match is near the start and it is the global BA. The final BA
   /// (ba.global_at_end) is always global.
   int ba_window_margin_keyframes = 20;
+  /// ... and at most this many free keyframes (the newest): a loop to a place many laps back
+  /// would otherwise free every keyframe since (0 = no bound).
+  int ba_max_keyframes = 500;
   void Check() const;
 };
 

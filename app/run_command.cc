@@ -71,6 +71,8 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_every_keyframes", T::kInt, "0",
        "a global BA every this many keyframes; 0 = only at the end"},
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
+      {"ba.global_max_keyframes", T::kInt, "1000",
+       "a global BA over more keyframes runs as overlapping chunks of this many; 0 = one solve"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
       {"ba.correct_tracker", T::kBool, "false",
@@ -94,6 +96,8 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"loop.min_inliers", T::kInt, "30", "verified loops need this many RANSAC inliers"},
       {"loop.ba_window_margin_keyframes", T::kInt, "20",
        "BA after a loop: 0 = every keyframe; N = from N before the match keyframe to the newest"},
+      {"loop.ba_max_keyframes", T::kInt, "500",
+       "BA after a loop frees at most this many keyframes (the newest); 0 = no bound"},
       {"loop.translation_sigma_per_m", T::kDouble, "0.01",
        "pose graph: translation sigma of a sequential edge per metre between its keyframes"},
       {"loop.rotation_sigma_rad_per_m", T::kDouble, "5e-05",
@@ -196,6 +200,7 @@ int RunRun(const RunArgs& args) {
   o.ba.local.huber_delta = config.GetDouble("ba.huber_delta");
   o.ba.global_every_keyframes = config.GetInt("ba.global_every_keyframes");
   o.ba.global_at_end = config.GetBool("ba.global_at_end");
+  o.ba.global_max_keyframes = config.GetInt("ba.global_max_keyframes");
   o.ba.correct_tracker = config.GetBool("ba.correct_tracker");
   o.ba.local.abort_keeps_progress = config.GetBool("ba.abort_keeps_progress");
   o.ba.cull_single_view_landmarks = config.GetBool("ba.cull_single_view_landmarks");
@@ -211,6 +216,7 @@ int RunRun(const RunArgs& args) {
   o.loop.detector.min_score_ratio = config.GetDouble("loop.min_score_ratio");
   o.loop.detector.min_inliers = config.GetInt("loop.min_inliers");
   o.loop.ba_window_margin_keyframes = config.GetInt("loop.ba_window_margin_keyframes");
+  o.loop.ba_max_keyframes = config.GetInt("loop.ba_max_keyframes");
   o.loop.translation_sigma_per_m = config.GetDouble("loop.translation_sigma_per_m");
   o.loop.rotation_sigma_rad_per_m = config.GetDouble("loop.rotation_sigma_rad_per_m");
   o.refresh.enabled = config.GetBool("refresh.enabled");

@@ -65,6 +65,12 @@ HeapUsage CurrentHeapUsage() {
   return h;
 }
 
+void ReleaseFreeHeap() {
+#if defined(__GLIBC__)
+  malloc_trim(0);
+#endif
+}
+
 std::vector<double> LoadAverages() {
   std::ifstream in("/proc/loadavg");
   std::vector<double> load(3, 0.0);

@@ -74,6 +74,9 @@ struct HeapUsage {
   double free_mb = 0.0;
 };
 HeapUsage CurrentHeapUsage();
+/// Gives the free memory malloc keeps back to the system (glibc malloc_trim; nothing without
+/// glibc): after a large transient allocation (a global BA) the RSS falls to what is in use.
+void ReleaseFreeHeap();
 /// The machine's load averages over 1, 5 and 15 minutes (/proc/loadavg; zeros where it cannot be
 /// read): timings taken on a shared machine are read against them.
 std::vector<double> LoadAverages();

@@ -21,12 +21,13 @@ using optimization::BaObservation;
 optimization::PinholeParams Cam() { return {400.0, 400.0, 320.0, 240.0, 0.5}; }
 
 // Projects p_w into keyframe k (T_w_c) with pixel noise; mono when `mono`. False when the point is
-// not in front (1-40 m) or outside the 640x480 image.
+// not in front (1 m to max_depth_m) or outside the 640x480 image.
 bool Observe(const Pose& T_w_c, const Eigen::Vector3d& p_w, std::int64_t k, std::int64_t l,
-             bool mono, double sigma_px, std::mt19937* rng, BaObservation* ob) {
+             bool mono, double sigma_px, std::mt19937* rng, BaObservation* ob,
+             double max_depth_m = 40.0) {
   const optimization::PinholeParams c = Cam();
   const Eigen::Vector3d q = T_w_c.inverse() * p_w;
-  if (q.z() < 1.0 || q.z() > 40.0) return false;
+  if (q.z() < 1.0 || q.z() > max_depth_m) return false;
   const double u = c.fx * q.x() / q.z() + c.cx, v = c.fy * q.y() / q.z() + c.cy;
   const double u_r = u - c.fx * c.baseline_m / q.z();
   if (u < 0.0 || u_r < 0.0 || u > 639.0 || v < 0.0 || v > 479.0) return false;
@@ -40,64 +41,80 @@ bool Observe(const Pose& T_w_c, const Eigen::Vector3d& p_w, std::int64_t k, std:
   return true;
 }
 
-TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
-  constexpr int kKeyframes = 12, kShared = 400, kSinglePerKeyframe = 40;
+// A synthetic street: the camera drives along +z, 1 m per keyframe, with a little yaw; shared
+// points on two walls seen from several keyframes (kept when two or more see them) and
+// single-view points, each in front of one keyframe and observed by it only (ids from 10 000);
+// landmarks start perturbed, and so do the poses (keyframe 0 is the gauge).
+struct Street {
+  std::vector<Pose> gt;
+  std::vector<std::vector<BaObservation>> observations;  // per keyframe
+  std::vector<std::pair<LandmarkId, Eigen::Vector3d>> initial;
+  std::vector<std::pair<KeyframeId, Pose>> poses;
+  std::size_t shared_kept = 0;
+  std::size_t singles = 0;
+};
+
+Street MakeStreet(int keyframes, int shared, int singles_per_keyframe, double max_depth_m = 40.0) {
+  Street st;
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   std::normal_distribution<double> n01(0.0, 1.0);
-  // Ground truth: the camera drives along +z, 1 m per keyframe, with a little yaw.
-  std::vector<Pose> gt;
-  for (int k = 0; k < kKeyframes; ++k) {
+  for (int k = 0; k < keyframes; ++k) {
     Pose T = Pose::Identity();
     T.linear() = Eigen::AngleAxisd(0.05 * std::sin(0.4 * k), Eigen::Vector3d::UnitY()).matrix();
     T.translation() = Eigen::Vector3d(0.3 * std::sin(0.3 * k), 0.0, 1.0 * k);
-    gt.push_back(T);
+    st.gt.push_back(T);
   }
-  // Shared points on two walls, seen from several keyframes; single-view points, each placed in
-  // front of one keyframe and observed by it only (ids from 10 000).
-  std::vector<std::vector<BaObservation>> observations(kKeyframes);
-  std::vector<std::pair<LandmarkId, Eigen::Vector3d>> initial;
-  std::size_t shared_kept = 0;
-  for (int i = 0; i < kShared; ++i) {
+  st.observations.resize(static_cast<std::size_t>(keyframes));
+  for (int i = 0; i < shared; ++i) {
     const double side = u01(rng) < 0.5 ? -1.0 : 1.0;
     const Eigen::Vector3d p(side * (4.0 + 2.0 * u01(rng)), -3.0 + 4.5 * u01(rng),
-                            2.0 + 22.0 * u01(rng));
+                            2.0 + (keyframes + 10.0) * u01(rng));
     std::vector<BaObservation> seen;
-    for (int k = 0; k < kKeyframes; ++k) {
+    for (int k = 0; k < keyframes; ++k) {
       BaObservation ob;
-      if (Observe(gt[k], p, k, i, (i + k) % 5 == 0, 0.5, &rng, &ob)) seen.push_back(ob);
+      if (Observe(st.gt[k], p, k, i, (i + k) % 5 == 0, 0.5, &rng, &ob, max_depth_m))
+        seen.push_back(ob);
     }
     if (seen.size() < 2) continue;
-    ++shared_kept;
-    for (const BaObservation& ob : seen) observations[ob.keyframe.value()].push_back(ob);
-    initial.emplace_back(LandmarkId(i), p + 0.1 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+    ++st.shared_kept;
+    for (const BaObservation& ob : seen) st.observations[ob.keyframe.value()].push_back(ob);
+    st.initial.emplace_back(LandmarkId(i), p + 0.1 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
   }
-  std::size_t singles = 0;
-  for (int k = 0; k < kKeyframes; ++k) {
-    for (int j = 0; j < kSinglePerKeyframe; ++j) {
-      const double z = 3.0 + 20.0 * u01(rng);
+  for (int k = 0; k < keyframes; ++k) {
+    for (int j = 0; j < singles_per_keyframe; ++j) {
+      const double z = 3.0 + (std::min(max_depth_m, 23.0) - 3.0) * u01(rng);
       const Eigen::Vector3d q((u01(rng) - 0.5) * z, (u01(rng) - 0.5) * 0.7 * z, z);
-      const std::int64_t id = 10000 + k * kSinglePerKeyframe + j;
+      const std::int64_t id = 10000 + k * singles_per_keyframe + j;
       BaObservation ob;
-      ASSERT_TRUE(Observe(gt[k], gt[k] * q, k, id, j % 4 == 0, 0.5, &rng, &ob));
-      observations[k].push_back(ob);
-      initial.emplace_back(LandmarkId(id),
-                           gt[k] * q + 0.3 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
-      ++singles;
+      EXPECT_TRUE(Observe(st.gt[k], st.gt[k] * q, k, id, j % 4 == 0, 0.5, &rng, &ob));
+      st.observations[k].push_back(ob);
+      st.initial.emplace_back(LandmarkId(id),
+                              st.gt[k] * q + 0.3 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+      ++st.singles;
     }
   }
-  ASSERT_GT(shared_kept, 150u);
-  // Perturbed poses (keyframe 0 is the gauge).
-  std::vector<std::pair<KeyframeId, Pose>> poses;
-  for (int k = 0; k < kKeyframes; ++k) {
-    Pose T = gt[k];
+  for (int k = 0; k < keyframes; ++k) {
+    Pose T = st.gt[k];
     if (k > 0) {
       T.translation() += 0.05 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
       T.linear() =
           T.linear() * Eigen::AngleAxisd(0.005 * n01(rng), Eigen::Vector3d::UnitX()).matrix();
     }
-    poses.emplace_back(KeyframeId(k), T);
+    st.poses.emplace_back(KeyframeId(k), T);
   }
+  return st;
+}
+
+TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
+  constexpr int kKeyframes = 12;
+  const Street st = MakeStreet(kKeyframes, 400, 40);
+  const std::vector<Pose>& gt = st.gt;
+  const auto& observations = st.observations;
+  const auto& initial = st.initial;
+  const auto& poses = st.poses;
+  const std::size_t shared_kept = st.shared_kept, singles = st.singles;
+  ASSERT_GT(shared_kept, 150u);
 
   BaLandmarks all, culled;
   for (const auto& [id, p] : initial) {
@@ -144,6 +161,80 @@ TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
   EXPECT_LT(error_m, 0.02);  // ... right ...
   EXPECT_LT(diff_m, 1e-6);   // ... and the same without the culled landmarks
   EXPECT_LT(diff_rad, 1e-7);
+}
+
+TEST(BaLandmarks, GlobalBaChunksCoverEveryKeyframeWithHalfOverlap) {
+  using Chunks = std::vector<std::pair<std::size_t, std::size_t>>;
+  EXPECT_EQ(GlobalBaChunks(10, 0), (Chunks{{0, 10}}));  // no bound
+  EXPECT_EQ(GlobalBaChunks(10, 10), (Chunks{{0, 10}}));
+  EXPECT_EQ(GlobalBaChunks(10, 4), (Chunks{{0, 4}, {2, 6}, {4, 8}, {6, 10}}));
+  EXPECT_EQ(GlobalBaChunks(11, 4), (Chunks{{0, 4}, {2, 6}, {4, 8}, {6, 10}, {8, 11}}));
+  EXPECT_EQ(GlobalBaChunks(5, 3), (Chunks{{0, 3}, {1, 4}, {2, 5}}));  // stride 1
+  EXPECT_EQ(GlobalBaChunks(0, 4), (Chunks{{0, 0}}));
+}
+
+// The bounded final BA (ba.global_max_keyframes): chunks of 10 free keyframes over a 36-keyframe
+// street, each from the previous chunks' solution, end within a few millimetres of one global
+// solve — both far closer to the ground truth than the perturbed start — and a chunk's problem
+// frees its keyframes only.
+TEST(BaLandmarks, ChunkedGlobalBaMatchesOneGlobalSolve) {
+  constexpr int kKeyframes = 36;
+  const Street st = MakeStreet(kKeyframes, 2000, 10, 12.0);  // each point in view for ~10 m
+  BaLandmarks one, chunked;
+  for (const auto& [id, p] : st.initial) {
+    one.Set(id, p);
+    chunked.Set(id, p);
+  }
+  for (int k = 0; k < kKeyframes; ++k) {
+    one.AddKeyframe(KeyframeId(k), st.observations[k]);
+    chunked.AddKeyframe(KeyframeId(k), st.observations[k]);
+  }
+  optimization::BaOptions options;  // global
+  options.function_tolerance = 1e-12;
+  options.max_iterations = 100;
+  const optimization::BundleAdjuster ba(options);
+
+  optimization::BaProblem whole = one.Problem(st.poses, 0, Cam());
+  ASSERT_TRUE(ba.Solve(&whole).summary.usable);
+  std::vector<std::pair<KeyframeId, Pose>> global_poses;
+  for (const auto& kf : whole.keyframes) global_poses.emplace_back(kf.id, kf.T_w_c);
+  ASSERT_EQ(global_poses.size(), st.poses.size());
+
+  std::vector<std::pair<KeyframeId, Pose>> poses = st.poses;
+  const auto chunks = GlobalBaChunks(poses.size(), 10);
+  ASSERT_EQ(chunks.size(), 7u);  // [0,10) [5,15) ... [25,35) [30,36)
+  std::size_t max_problem_keyframes = 0;
+  for (const auto& [begin, end] : chunks) {
+    optimization::BaProblem p = chunked.Problem(poses, begin, Cam(), end);
+    max_problem_keyframes = std::max(max_problem_keyframes, p.keyframes.size());
+    for (const auto& kf : p.keyframes) {
+      const auto k = static_cast<std::size_t>(kf.id.value());
+      EXPECT_LT(k, end);  // the keyframes after the chunk are not solved yet: left out
+      EXPECT_EQ(kf.fixed, k == 0 || k < begin) << "keyframe " << k;
+    }
+    ASSERT_TRUE(ba.Solve(&p).summary.usable);
+    for (const auto& kf : p.keyframes)
+      poses[static_cast<std::size_t>(kf.id.value())].second = kf.T_w_c;
+    chunked.Update(p);
+  }
+  EXPECT_LE(max_problem_keyframes, 20u);  // a chunk and the solved keyframes sharing its points
+  double start_m = 0.0, global_m = 0.0, chunked_m = 0.0, apart_m = 0.0;
+  for (std::size_t k = 0; k < poses.size(); ++k) {
+    const Eigen::Vector3d& g = st.gt[k].translation();
+    start_m = std::max(start_m, (st.poses[k].second.translation() - g).norm());
+    global_m = std::max(global_m, (global_poses[k].second.translation() - g).norm());
+    chunked_m = std::max(chunked_m, (poses[k].second.translation() - g).norm());
+    apart_m = std::max(
+        apart_m, (poses[k].second.translation() - global_poses[k].second.translation()).norm());
+  }
+  std::printf(
+      "[ figure ] max position error: start %.4f m, one global BA %.4f m, 7 chunks of 10 %.4f m; "
+      "chunked vs global %.4f m; largest chunk problem %zu keyframes\n",
+      start_m, global_m, chunked_m, apart_m, max_problem_keyframes);
+  EXPECT_GT(start_m, 0.1);
+  EXPECT_LT(global_m, 0.05);
+  EXPECT_LT(chunked_m, 0.05);
+  EXPECT_LT(apart_m, 0.01);  // a chunk that also held the unsolved keyframes after it: 0.13 m
 }
 
 BaObservation Ob(std::int64_t k, std::int64_t l) {

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "app/ba_landmarks.h"
 #include "app/bounded_queue.h"
 #include "app/pipeline.h"
 #include "core/error.h"
@@ -225,9 +226,13 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   // BAs' covariances go to the store (how many depends on how many local BAs the BA thread got
   // to before the final global one, i.e. on the machine's load).
   o.ba.local.compute_covariance = true;
+  // The bounded global BA (ba.global_max_keyframes): the final BA over the street's keyframes
+  // (more than 6) runs as chunks of 6 free keyframes; the map and trajectory bounds below hold.
+  o.ba.global_max_keyframes = 6;
   Pipeline system(o, *reader);
   const PipelineResult r = system.Run();
   const PipelineCounters& c = r.counters;
+  EXPECT_GT(c.keyframes, 6u);  // so the final BA was chunked
   EXPECT_GT(c.ba_covariances, 0u);
   EXPECT_LE(c.ba_covariances,
             c.ba_usable * static_cast<std::size_t>(o.ba.local.local_window_keyframes));
@@ -242,7 +247,8 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   // up while it was solving into one problem, so the count depends on the machine: at least one
   // local and the global, at most one run per keyframe after the first plus the final one.
   EXPECT_GE(c.ba_runs, 2u);
-  EXPECT_LE(c.ba_runs, c.keyframes);
+  // ... plus the final BA's chunks after its first.
+  EXPECT_LE(c.ba_runs, c.keyframes + GlobalBaChunks(c.keyframes, 6).size() - 1);
   EXPECT_GE(c.global_ba_runs, 1u);
   EXPECT_GE(c.refreshes, 1u);
   // No frame is lost through the snapshots, catch-ups and swaps: every frame read (none lost or
