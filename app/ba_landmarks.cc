@@ -76,6 +76,9 @@ optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<Keyfram
   for (std::size_t k = first_free; k < end; ++k) {
     used_keyframes.insert(poses[k].first.value());
     for (const auto& ob : observations_.at(poses[k].first.value())) {
+      // A landmark one keyframe sees is fitted exactly by its position and constrains no pose:
+      // left out (MoveSingleView keeps it with its keyframe).
+      if (observers_.at(ob.landmark.value()).size() < 2) continue;
       if (used_landmarks.insert(ob.landmark.value()).second) {
         problem.landmarks.push_back({ob.landmark, positions_.at(ob.landmark.value()), false});
       }
@@ -99,6 +102,16 @@ optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<Keyfram
 
 void BaLandmarks::Update(const optimization::BaProblem& solved) {
   for (const auto& l : solved.landmarks) positions_[l.id.value()] = l.p_w;
+}
+
+void BaLandmarks::MoveSingleView(KeyframeId keyframe, const Pose& correction) {
+  const auto it = observations_.find(keyframe.value());
+  if (it == observations_.end()) return;
+  for (const auto& ob : it->second) {
+    if (observers_.at(ob.landmark.value()).size() != 1) continue;
+    Eigen::Vector3d& p = positions_.at(ob.landmark.value());
+    p = correction * p;
+  }
 }
 
 void BaLandmarks::MoveWithFirstObserver(const std::unordered_map<std::int64_t, Pose>& correction) {

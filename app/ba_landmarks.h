@@ -47,11 +47,13 @@ class BaLandmarks {
   std::size_t CullSingleView(KeyframeId keyframe);
 
   /// The problem over `poses` (oldest first, every one added): poses[first_free, end_free) (to
-  /// the end when end_free is 0) and the landmarks they observe, plus every other keyframe
-  /// observing one of those, in pose order; poses[0] is marked fixed (the gauge). With end_free
-  /// (a chunk of the bounded global BA, GlobalBaChunks) the keyframes before the chunk are marked
-  /// fixed and those after it are left out: a sweep from the oldest has not solved them yet, and
-  /// holding them at their unsolved poses pulled a chunked solve 0.13 m off the one-shot solve
+  /// the end when end_free is 0) and the landmarks they observe that at least two keyframes
+  /// observe (one observation is fitted exactly by its landmark and constrains no pose: leaving
+  /// those out changes no solve, test CullingSingleViewLandmarksChangesNoSolve), plus every other
+  /// keyframe observing one of those, in pose order; poses[0] is marked fixed (the gauge). With
+  /// end_free (a chunk of the bounded global BA, GlobalBaChunks) the keyframes before the chunk are
+  /// marked fixed and those after it are left out: a sweep from the oldest has not solved them yet,
+  /// and holding them at their unsolved poses pulled a chunked solve 0.13 m off the one-shot solve
   /// of the same problem (test BaLandmarks.ChunkedGlobalBaMatchesOneGlobalSolve: 2 mm without
   /// them). Without end_free the adjuster's window holds the older keyframes.
   optimization::BaProblem Problem(const std::vector<std::pair<KeyframeId, Pose>>& poses,
@@ -59,6 +61,10 @@ class BaLandmarks {
                                   std::size_t end_free = 0) const;
   /// Takes a solved problem's landmark positions.
   void Update(const optimization::BaProblem& solved);
+  /// Moves the landmarks only `keyframe` observes by `correction` (T_new T_old^-1 of the
+  /// keyframe): they are not in any problem (Problem), and this is where a solve that moved the
+  /// keyframe would have put them — the same point in the keyframe's camera frame.
+  void MoveSingleView(KeyframeId keyframe, const Pose& correction);
   /// Moves each landmark with `correction` (T_new T_old^-1, by keyframe id) of the first keyframe
   /// that observed it; landmarks without an observer or a correction stay.
   void MoveWithFirstObserver(const std::unordered_map<std::int64_t, Pose>& correction);

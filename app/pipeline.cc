@@ -1019,7 +1019,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         }
         if (result.summary.termination == optimization::SolveTermination::kAborted) ++c.ba_aborted;
         if (!result.summary.usable) return;
-        std::vector<std::pair<KeyframeId, Pose>> updated;
+        std::vector<std::pair<KeyframeId, Pose>> updated, corrections;
         double moved_m = 0.0, moved_deg = 0.0;
         {
           std::unordered_map<std::int64_t, Pose> before;
@@ -1029,6 +1029,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
             if (kf.fixed) continue;
             updated.emplace_back(kf.id, kf.T_w_c);
             const Pose& b = before.at(kf.id.value());
+            corrections.emplace_back(kf.id, kf.T_w_c * b.inverse());
             moved_m = std::max(moved_m, (kf.T_w_c.translation() - b.translation()).norm());
             moved_deg = std::max(moved_deg, MovedDeg(b, kf.T_w_c));
           }
@@ -1050,6 +1051,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           s.store->SetCovariance(kc.keyframe, kc.covariance);
         c.ba_covariances += result.covariances.size();
         landmarks.Update(problem);
+        for (const auto& [id, correction] : corrections) landmarks.MoveSingleView(id, correction);
         if (o.ba.correct_tracker) {
           // The tracker tracks the next frames against the solved landmarks, expressed in its
           // odometry frame through the snapshot's newest keyframe (the one its current pose chains

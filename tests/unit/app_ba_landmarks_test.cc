@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <random>
 #include <stdexcept>
+#include <unordered_map>
 
 #include "app/ba_landmarks.h"
 
@@ -82,19 +83,6 @@ Street MakeStreet(int keyframes, int shared, int singles_per_keyframe, double ma
     st.initial.emplace_back(LandmarkId(i), p + 0.1 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
   }
   for (int k = 0; k < keyframes; ++k) {
-    for (int j = 0; j < singles_per_keyframe; ++j) {
-      const double z = 3.0 + (std::min(max_depth_m, 23.0) - 3.0) * u01(rng);
-      const Eigen::Vector3d q((u01(rng) - 0.5) * z, (u01(rng) - 0.5) * 0.7 * z, z);
-      const std::int64_t id = 10000 + k * singles_per_keyframe + j;
-      BaObservation ob;
-      EXPECT_TRUE(Observe(st.gt[k], st.gt[k] * q, k, id, j % 4 == 0, 0.5, &rng, &ob));
-      st.observations[k].push_back(ob);
-      st.initial.emplace_back(LandmarkId(id),
-                              st.gt[k] * q + 0.3 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
-      ++st.singles;
-    }
-  }
-  for (int k = 0; k < keyframes; ++k) {
     Pose T = st.gt[k];
     if (k > 0) {
       T.translation() += 0.05 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
@@ -103,9 +91,29 @@ Street MakeStreet(int keyframes, int shared, int singles_per_keyframe, double ma
     }
     st.poses.emplace_back(KeyframeId(k), T);
   }
+  // A single-view landmark starts where its keyframe (at its start pose) measured it, as the
+  // tracker makes them: the stereo point of its observation, or its ray at the true depth (mono).
+  const optimization::PinholeParams c = Cam();
+  for (int k = 0; k < keyframes; ++k) {
+    for (int j = 0; j < singles_per_keyframe; ++j) {
+      const double z = 3.0 + (std::min(max_depth_m, 23.0) - 3.0) * u01(rng);
+      const Eigen::Vector3d q((u01(rng) - 0.5) * z, (u01(rng) - 0.5) * 0.7 * z, z);
+      const std::int64_t id = 10000 + k * singles_per_keyframe + j;
+      BaObservation ob;
+      EXPECT_TRUE(Observe(st.gt[k], st.gt[k] * q, k, id, j % 4 == 0, 0.5, &rng, &ob));
+      st.observations[k].push_back(ob);
+      const double zm = std::isnan(ob.u_right) ? z : c.fx * c.baseline_m / (ob.u - ob.u_right);
+      const Eigen::Vector3d p_c((ob.u - c.cx) * zm / c.fx, (ob.v - c.cy) * zm / c.fy, zm);
+      st.initial.emplace_back(LandmarkId(id), st.poses[k].second * p_c);
+      ++st.singles;
+    }
+  }
   return st;
 }
 
+// Leaving out (Problem) or culling (CullSingleView) the landmarks one keyframe sees changes no
+// solve: the poses of a global BA with them, built by hand, and without them agree to 1e-6 m;
+// and MoveSingleView puts each such landmark where the solve with it did.
 TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
   constexpr int kKeyframes = 12;
   const Street st = MakeStreet(kKeyframes, 400, 40);
@@ -135,11 +143,21 @@ TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
   options.function_tolerance = 1e-14;
   options.max_iterations = 200;
   options.outlier_rounds = 0;
-  optimization::BaProblem with = all.Problem(poses, 0, Cam());
-  optimization::BaProblem without = culled.Problem(poses, 0, Cam());
+  // The reference: every landmark and observation, by hand.
+  optimization::BaProblem with;
+  with.camera = Cam();
+  for (int k = 0; k < kKeyframes; ++k) {
+    with.keyframes.push_back({poses[k].first, poses[k].second, k == 0});
+    for (const BaObservation& ob : observations[k]) with.observations.push_back(ob);
+  }
+  for (const auto& [id, p] : initial) with.landmarks.push_back({id, p, false});
+  optimization::BaProblem without = all.Problem(poses, 0, Cam());
+  const optimization::BaProblem without_culled = culled.Problem(poses, 0, Cam());
   EXPECT_EQ(with.landmarks.size(), shared_kept + singles);
   EXPECT_EQ(without.landmarks.size(), shared_kept);
   EXPECT_EQ(with.observations.size(), without.observations.size() + singles);
+  EXPECT_EQ(without_culled.landmarks.size(), without.landmarks.size());
+  EXPECT_EQ(without_culled.observations.size(), without.observations.size());
   const optimization::BundleAdjuster ba(options);
   ASSERT_TRUE(ba.Solve(&with).summary.usable);
   ASSERT_TRUE(ba.Solve(&without).summary.usable);
@@ -161,6 +179,42 @@ TEST(BaLandmarks, CullingSingleViewLandmarksChangesNoSolve) {
   EXPECT_LT(error_m, 0.02);  // ... right ...
   EXPECT_LT(diff_m, 1e-6);   // ... and the same without the culled landmarks
   EXPECT_LT(diff_rad, 1e-7);
+
+  // The single-view landmarks follow their keyframe's correction to where the solve with them
+  // put them (mono ones anywhere on their ray: compared in the image, as their residual).
+  all.Update(without);
+  for (std::size_t k = 0; k < without.keyframes.size(); ++k) {
+    all.MoveSingleView(without.keyframes[k].id,
+                       without.keyframes[k].T_w_c * poses[k].second.inverse());
+  }
+  std::unordered_map<std::int64_t, Eigen::Vector3d> moved;
+  for (const auto& [id, p] : all.All()) moved[id.value()] = p;
+  std::unordered_map<std::int64_t, Eigen::Vector3d> solved;
+  for (const auto& l : with.landmarks) solved[l.id.value()] = l.p_w;
+  double single_m = 0.0, single_px = 0.0;
+  const optimization::PinholeParams c = Cam();
+  for (int k = 0; k < kKeyframes; ++k) {
+    const Pose T_c_w = with.keyframes[static_cast<std::size_t>(k)].T_w_c.inverse();
+    for (const BaObservation& ob : observations[k]) {
+      if (ob.landmark.value() < 10000) continue;
+      const Eigen::Vector3d a = T_c_w * moved.at(ob.landmark.value());
+      const Eigen::Vector3d b = T_c_w * solved.at(ob.landmark.value());
+      if (std::isnan(ob.u_right)) {
+        single_px = std::max(single_px, (Eigen::Vector2d(a.x() / a.z(), a.y() / a.z()) -
+                                         Eigen::Vector2d(b.x() / b.z(), b.y() / b.z()))
+                                                .norm() *
+                                            c.fx);
+      } else {
+        single_m = std::max(single_m, (a - b).norm());
+      }
+    }
+  }
+  std::printf(
+      "[ figure ] single-view landmarks moved with their keyframe vs solved: %.2e m "
+      "(stereo), %.2e px (mono)\n",
+      single_m, single_px);
+  EXPECT_LT(single_m, 1e-4);
+  EXPECT_LT(single_px, 1e-4);
 }
 
 TEST(BaLandmarks, GlobalBaChunksCoverEveryKeyframeWithHalfOverlap) {
