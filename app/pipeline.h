@@ -67,8 +67,11 @@ struct BaThreadOptions {
   bool global_at_end = true;
   /// A global BA over more keyframes than this runs as overlapping chunks of this many free
   /// keyframes (stride half of it), oldest first, the others fixed: its memory stops growing with
-  /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe.
-  int global_max_keyframes = 1000;
+  /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe. A sweep of chunks
+  /// matched the one-shot solve on the laps run (ATE 0.222 m both) but not on KITTI 00 driven
+  /// through the street, one long loop with 1 709 keyframes (chunks of 1 000: t_rel 0.47 % against
+  /// 0.31 %): the default keeps runs of that size one solve.
+  int global_max_keyframes = 2000;
   optimization::BaOptions global;
   /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
   /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker). Off by

@@ -71,7 +71,7 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_every_keyframes", T::kInt, "0",
        "a global BA every this many keyframes; 0 = only at the end"},
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
-      {"ba.global_max_keyframes", T::kInt, "1000",
+      {"ba.global_max_keyframes", T::kInt, "2000",
        "a global BA over more keyframes runs as overlapping chunks of this many; 0 = one solve"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
