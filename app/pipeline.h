@@ -66,7 +66,8 @@ struct BaThreadOptions {
   /// A global BA after the last frame, before the final refresh.
   bool global_at_end = true;
   /// A global BA over more keyframes than this runs as overlapping chunks of this many free
-  /// keyframes (stride half of it), oldest first, the others fixed: its memory stops growing with
+  /// keyframes (stride half of it), oldest first, earlier keyframes fixed and later ones left out
+  /// (GlobalBaChunks, BaLandmarks::Problem): its memory stops growing with
   /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe. A sweep of chunks
   /// matched the one-shot solve on the laps run (ATE 0.222 m both) but not on KITTI 00 driven
   /// through the street, one long loop with 1 709 keyframes (chunks of 1 000: t_rel 0.47 % against
@@ -116,7 +117,7 @@ struct LoopOptions {
   /// landmarks fixed. On a long run over a revisited area that is one lap, so its time and memory
   /// stop growing with the run (docs/benchmarks.md "11 laps": same ATE, 1.5 s instead of 3.9 s
   /// p50); on a single loop the match is near the start and it is the global BA. The final BA
-  /// (ba.global_at_end) is always global.
+  /// (ba.global_at_end) is always a global one (chunked beyond ba.global_max_keyframes).
   int ba_window_margin_keyframes = 20;
   /// ... and at most this many free keyframes (the newest): a loop to a place many laps back
   /// would otherwise free every keyframe since (0 = no bound).
