@@ -74,6 +74,8 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_max_keyframes", T::kInt, "2000",
        "a global BA over more keyframes runs as overlapping chunks of this many; 0 = one solve"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
+      {"ba.global_linear_solver", T::kString, "sparse_schur",
+       "global BA's linear solver: sparse_schur, dense_schur or iterative_schur"},
       {"ba.huber_delta", T::kDouble, "2.45", "Huber scale on normalised residuals"},
       {"ba.correct_tracker", T::kBool, "false",
        "the tracker tracks against the landmark positions of each usable BA"},
@@ -82,7 +84,7 @@ std::vector<ConfigKey> RunConfigSchema() {
        "store; a pose-aware refresh fuses with it instead of the tracker's"},
       {"ba.abort_keeps_progress", T::kBool, "true",
        "a local BA stopped by a new keyframe keeps (writes back) its iterations so far"},
-      {"ba.cull_single_view_landmarks", T::kBool, "false",
+      {"ba.cull_single_view_landmarks", T::kBool, "true",
        "landmarks seen by one keyframe leave the BA once no new keyframe can see them "
        "(lossless; bounds the BA state and the global BA)"},
       {"loop.enabled", T::kBool, "true",
@@ -207,6 +209,8 @@ int RunRun(const RunArgs& args) {
   o.ba.local.compute_covariance = config.GetBool("ba.covariance");
   o.ba.global.local_window_keyframes = 0;
   o.ba.global.max_iterations = config.GetInt("ba.global_max_iterations");
+  o.ba.global.linear_solver = optimization::ParseBaLinearSolver(
+      config.GetString("ba.global_linear_solver"), "ba.global_linear_solver");
   o.ba.global.huber_delta = config.GetDouble("ba.huber_delta");
   o.loop.enabled = config.GetBool("loop.enabled");
   o.loop.vocabulary_path = config.GetString("loop.vocabulary").empty()

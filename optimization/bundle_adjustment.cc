@@ -12,6 +12,27 @@
 
 namespace dg::optimization {
 
+BaLinearSolver ParseBaLinearSolver(const std::string& name, const std::string& key) {
+  for (BaLinearSolver solver : {BaLinearSolver::kSparseSchur, BaLinearSolver::kDenseSchur,
+                                BaLinearSolver::kIterativeSchur}) {
+    if (name == BaLinearSolverName(solver)) return solver;
+  }
+  throw InputError(ErrorContext{"", 0, key},
+                   "expected sparse_schur, dense_schur or iterative_schur, got '" + name + "'");
+}
+
+const char* BaLinearSolverName(BaLinearSolver solver) {
+  switch (solver) {
+    case BaLinearSolver::kSparseSchur:
+      return "sparse_schur";
+    case BaLinearSolver::kDenseSchur:
+      return "dense_schur";
+    case BaLinearSolver::kIterativeSchur:
+      return "iterative_schur";
+  }
+  return "?";
+}
+
 const char* SolveTerminationName(SolveTermination t) {
   switch (t) {
     case SolveTermination::kNotRun:

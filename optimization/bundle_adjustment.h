@@ -21,6 +21,7 @@
 #include <Eigen/Core>
 #include <atomic>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "core/ids.h"
@@ -67,6 +68,11 @@ enum class BaLinearSolver {
   kDenseSchur,      ///< DENSE_SCHUR: dense reduced camera system (small windows)
   kIterativeSchur,  ///< ITERATIVE_SCHUR with the SCHUR_JACOBI preconditioner
 };
+
+/// "sparse_schur", "dense_schur" or "iterative_schur"; anything else throws InputError naming
+/// `key`.
+BaLinearSolver ParseBaLinearSolver(const std::string& name, const std::string& key);
+const char* BaLinearSolverName(BaLinearSolver solver);
 
 struct BaOptions {
   /// 0: global BA over every keyframe; N > 0: local BA over the newest N keyframes (by id).

@@ -76,7 +76,9 @@ StoredKeyframe Store(KeyframeId id, const KeyframeFeatures& f, const Vocabulary&
 }  // namespace
 
 struct LoopDetector::Impl {
-  explicit Impl(std::shared_ptr<const Vocabulary> v) : vocabulary(v), database(std::move(v)) {}
+  // The database keeps the vectors of the reference-score neighbours only (Process).
+  Impl(std::shared_ptr<const Vocabulary> v, std::size_t neighbours)
+      : vocabulary(v), database(std::move(v), std::max<std::size_t>(neighbours, 1)) {}
   std::shared_ptr<const Vocabulary> vocabulary;
   PlaceDatabase database;
   std::vector<KeyframeId> ids;  // in the order processed (increasing)
@@ -96,7 +98,8 @@ LoopDetector::LoopDetector(const LoopDetectorOptions& options,
   if (!vocabulary || vocabulary->words() == 0)
     throw InputError(ErrorContext{"", 0, "loop.vocabulary"},
                      "the loop detector needs a vocabulary");
-  impl_ = std::make_unique<Impl>(std::move(vocabulary));
+  impl_ = std::make_unique<Impl>(std::move(vocabulary),
+                                 static_cast<std::size_t>(options_.neighbour_keyframes));
 }
 
 LoopDetector::~LoopDetector() = default;

@@ -405,8 +405,10 @@ Vocabulary Vocabulary::Load(const std::string& path) {
   return v;
 }
 
-PlaceDatabase::PlaceDatabase(std::shared_ptr<const Vocabulary> vocabulary)
-    : vocabulary_(std::move(vocabulary)), inverted_(vocabulary_ ? vocabulary_->words() : 0) {}
+PlaceDatabase::PlaceDatabase(std::shared_ptr<const Vocabulary> vocabulary, std::size_t kept_vectors)
+    : vocabulary_(std::move(vocabulary)),
+      kept_vectors_(kept_vectors),
+      inverted_(vocabulary_ ? vocabulary_->words() : 0) {}
 
 void PlaceDatabase::Add(KeyframeId id, const BowVector& bow) {
   if (index_.count(id) != 0) return;  // each keyframe once
@@ -418,6 +420,9 @@ void PlaceDatabase::Add(KeyframeId id, const BowVector& bow) {
   for (const auto& [word, weight] : bow.entries) {
     stored.push_back({word, static_cast<float>(weight)});
     if (word < inverted_.size()) inverted_[word].push_back({entry, static_cast<float>(weight)});
+  }
+  if (kept_vectors_ > 0 && bows_.size() > kept_vectors_) {
+    std::vector<Weight>().swap(bows_[bows_.size() - 1 - kept_vectors_]);
   }
 }
 
@@ -464,6 +469,7 @@ std::vector<PlaceMatch> PlaceDatabase::Query(const BowVector& bow, std::size_t m
 std::optional<BowVector> PlaceDatabase::Find(KeyframeId id) const {
   const auto it = index_.find(id);
   if (it == index_.end()) return std::nullopt;
+  if (kept_vectors_ > 0 && it->second + kept_vectors_ < bows_.size()) return std::nullopt;
   BowVector bow;
   bow.entries.reserve(bows_[it->second].size());
   for (const Weight& w : bows_[it->second]) bow.entries.emplace_back(w.key, w.weight);

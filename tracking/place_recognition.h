@@ -102,7 +102,10 @@ struct PlaceMatch {
 /// and their weights, so a query touches only keyframes that share a word with it.
 class PlaceDatabase {
  public:
-  explicit PlaceDatabase(std::shared_ptr<const Vocabulary> vocabulary);
+  /// Keeps the vectors (Find) of the newest `kept_vectors` keyframes only (0 = every one): Query
+  /// needs only the inverted file, and the vectors are half of a long run's database.
+  explicit PlaceDatabase(std::shared_ptr<const Vocabulary> vocabulary,
+                         std::size_t kept_vectors = 0);
 
   /// Adds a keyframe (each id once).
   void Add(KeyframeId id, const BowVector& bow);
@@ -111,7 +114,8 @@ class PlaceDatabase {
   std::vector<PlaceMatch> Query(
       const BowVector& bow, std::size_t max_results,
       KeyframeId newest = KeyframeId(std::numeric_limits<std::int64_t>::max())) const;
-  /// The stored vector of `id` (its weights as stored: float precision), or nullopt.
+  /// The stored vector of `id` (its weights as stored: float precision), or nullopt when `id` is
+  /// unknown or older than the kept vectors.
   std::optional<BowVector> Find(KeyframeId id) const;
   bool Contains(KeyframeId id) const { return index_.count(id) != 0; }
 
@@ -128,8 +132,9 @@ class PlaceDatabase {
     float weight = 0.0f;
   };
   std::shared_ptr<const Vocabulary> vocabulary_;
+  std::size_t kept_vectors_ = 0;
   std::vector<KeyframeId> ids_;
-  std::vector<std::vector<Weight>> bows_;  ///< per entry, by word
+  std::vector<std::vector<Weight>> bows_;  ///< per entry, by word; freed beyond kept_vectors_
   std::unordered_map<KeyframeId, std::uint32_t> index_;
   std::vector<std::vector<Weight>> inverted_;  ///< per word: the entries containing it
 };

@@ -229,10 +229,15 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   // The bounded global BA (ba.global_max_keyframes): the final BA over the street's keyframes
   // (more than 6) runs as chunks of 6 free keyframes; the map and trajectory bounds below hold.
   o.ba.global_max_keyframes = 6;
+  // Single-view culling (on by default) starts local window + map.max_unseen_frames + 1 keyframes
+  // behind the newest: 5 + 2 + 1 here, so the street's keyframes reach it.
+  o.tracker.map.max_unseen_frames = 2;
   Pipeline system(o, *reader);
   const PipelineResult r = system.Run();
   const PipelineCounters& c = r.counters;
-  EXPECT_GT(c.keyframes, 6u);  // so the final BA was chunked
+  EXPECT_GT(c.keyframes, 8u);  // so the final BA was chunked and landmarks were culled
+  EXPECT_GT(r.landmarks_culled, 0u);
+  RecordProperty("landmarks_culled", std::to_string(r.landmarks_culled));
   EXPECT_GT(c.ba_covariances, 0u);
   EXPECT_LE(c.ba_covariances,
             c.ba_usable * static_cast<std::size_t>(o.ba.local.local_window_keyframes));
@@ -306,11 +311,15 @@ TEST(Pipeline, StereoStreetResumesFromACheckpoint) {
   o.checkpoint.every_frames = 10;
   o.checkpoint.dir = dir / "checkpoint";
   o.checkpoint.fingerprint = "data=street\n";
+  // Single-view culling (on by default) on both sides of the checkpoint: it starts 5 + 2 + 1
+  // keyframes behind the newest (see StereoStreetWithBundleAdjustmentAndRefresh).
+  o.tracker.map.max_unseen_frames = 2;
   o.max_frames = 18;  // stops after the checkpoint of frames 0..9 (a run cut short)
   {
     Pipeline first(o, *reader);
     const PipelineResult r = first.Run();
     EXPECT_EQ(r.counters.checkpoints, 1u);
+    EXPECT_GT(r.landmarks_culled, 0u);
   }
   o.max_frames = 30;
   o.checkpoint.resume = true;
@@ -318,6 +327,7 @@ TEST(Pipeline, StereoStreetResumesFromACheckpoint) {
   const PipelineResult r = resumed.Run();
   const PipelineCounters& c = r.counters;
   EXPECT_EQ(r.resumed_at_frame, 10u);
+  EXPECT_GT(r.landmarks_culled, 0u);
   EXPECT_EQ(c.frames_read, 30u);
   EXPECT_EQ(c.frames_lost, 0u);
   EXPECT_EQ(c.frames_fused_primary, 30u);

@@ -8,6 +8,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -15,6 +16,7 @@
 #include <ctime>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include "core/error.h"
 #include "optimization/bundle_adjustment.h"
@@ -206,6 +208,45 @@ TEST(OptimizationBa, GlobalBaRecoversPerturbedPosesAndReducesTheCost) {
   EXPECT_LT(after.rms_m, 0.015);  // metres; measured 8 mm (points up to 60 m, 1 px noise)
   EXPECT_LT(after.max_rad, 0.05 * M_PI / 180.0);
   EXPECT_LT(m.outliers, 0.06 * m.observations);  // chi-square 95 %: about 5 % by chance
+}
+
+// The three linear solvers (ba.global_linear_solver) solve the same problem to the same poses:
+// each is an exact method at convergence (ITERATIVE_SCHUR to its conjugate-gradient tolerance).
+// Their names parse back, and a wrong one is a one-line error naming the key.
+TEST(OptimizationBa, LinearSolversReachTheSamePosesAndParseByName) {
+  const Scene s = MakeStreet(15, 1200, 1.0, 21);
+  NoiseSpec noise;
+  noise.pose_sigma_m = 0.10;
+  noise.pose_sigma_rad = 0.5 * M_PI / 180.0;
+  noise.point_sigma_m = 0.20;
+  const BaProblem input = MakeProblem(s, noise, 22);
+  std::vector<BaProblem> solved;
+  for (BaLinearSolver solver : {BaLinearSolver::kSparseSchur, BaLinearSolver::kDenseSchur,
+                                BaLinearSolver::kIterativeSchur}) {
+    EXPECT_EQ(ParseBaLinearSolver(BaLinearSolverName(solver), "key"), solver);
+    BaOptions o;
+    o.linear_solver = solver;
+    o.function_tolerance = 1e-12;
+    o.max_iterations = 100;
+    solved.push_back(input);
+    const BaResult r = BundleAdjuster(o).Solve(&solved.back());
+    ASSERT_TRUE(r.summary.usable) << BaLinearSolverName(solver) << ": " << r.summary.message;
+    EXPECT_LT(Errors(solved.back(), s).rms_m, 0.015) << BaLinearSolverName(solver);
+  }
+  double apart_m = 0.0;
+  for (std::size_t i = 1; i < solved.size(); ++i) {
+    for (std::size_t k = 0; k < input.keyframes.size(); ++k) {
+      apart_m = std::max(apart_m, (solved[i].keyframes[k].T_w_c.translation() -
+                                   solved[0].keyframes[k].T_w_c.translation())
+                                      .norm());
+    }
+  }
+  std::printf("[ figure ] linear solvers: poses at most %.2g m apart\n", apart_m);
+  EXPECT_LT(apart_m, 1e-4);
+  EXPECT_NE(test::InputErrorMessage([] {
+              ParseBaLinearSolver("cholesky", "ba.global_linear_solver");
+            }).find("ba.global_linear_solver"),
+            std::string::npos);
 }
 
 TEST(OptimizationBa, HuberLossAndRejectionHandleGrossOutliers) {

@@ -7,7 +7,9 @@
 #include <cstdio>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <random>
+#include <vector>
 
 #include "tests/support/test_support.h"
 #include "tests/unit/tracking_loop_test_util.h"
@@ -185,6 +187,44 @@ TEST(PlaceDatabase, RecognisesStreetViewsAgainstGroundTruth) {
   std::printf("place recognition: top-1 %d / %d, best / second score %.2f\n", top1, kPlaces,
               margin_sum / kPlaces);
   EXPECT_GE(top1, 9);
+}
+
+// A database keeping the vectors of its newest 2 keyframes only answers every query as one keeping
+// all of them (Query reads the inverted file alone), finds the newest 2, not the older ones, and
+// holds less.
+TEST(PlaceDatabase, KeepingOnlyTheNewestVectorsChangesNoQuery) {
+  const Trajectory path =
+      synth::MakeTrajectory(synth::SceneKind::kStreet, synth::TrajectoryKind::kWalk, 60, 10.0);
+  const looptest::SyntheticStreet street(path, 1);
+  auto vocabulary =
+      std::make_shared<const Vocabulary>(Vocabulary::Load(looptest::DefaultVocabularyPath()));
+  PlaceDatabase all(vocabulary), newest(vocabulary, 2);
+  constexpr int kPlaces = 6;
+  std::vector<BowVector> bows;
+  for (int p = 0; p < kPlaces; ++p) {
+    bows.push_back(
+        vocabulary->Transform(street.Keyframe(path[8 * p].T_w_c, 1000 + p, false).descriptors));
+    all.Add(KeyframeId(p), bows.back());
+    newest.Add(KeyframeId(p), bows.back());
+  }
+  for (int p = 0; p < kPlaces; ++p) {
+    const std::vector<PlaceMatch> a = all.Query(bows[p], kPlaces),
+                                  b = newest.Query(bows[p], kPlaces);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].keyframe, b[i].keyframe);
+      EXPECT_EQ(a[i].score, b[i].score);
+    }
+    EXPECT_EQ(a[0].keyframe, KeyframeId(p));
+    const std::optional<BowVector> found = newest.Find(KeyframeId(p));
+    if (p < kPlaces - 2) {
+      EXPECT_FALSE(found) << p;
+    } else {
+      ASSERT_TRUE(found) << p;
+      EXPECT_EQ(found->entries, all.Find(KeyframeId(p))->entries);
+    }
+  }
+  EXPECT_LT(newest.MemoryBytes(), all.MemoryBytes());
 }
 
 }  // namespace
