@@ -67,7 +67,7 @@ std::vector<std::pair<std::size_t, std::size_t>> GlobalBaChunks(std::size_t keyf
 optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<KeyframeId, Pose>>& poses,
                                              std::size_t first_free,
                                              const optimization::PinholeParams& camera,
-                                             std::size_t end_free) const {
+                                             std::size_t end_free, bool later_fixed) const {
   optimization::BaProblem problem;
   problem.camera = camera;
   const bool bounded = end_free > 0;
@@ -87,11 +87,13 @@ optimization::BaProblem BaLandmarks::Problem(const std::vector<std::pair<Keyfram
   for (std::int64_t l : used_landmarks) {
     for (std::int64_t k : observers_.at(l)) used_keyframes.insert(k);
   }
-  // A chunk leaves out the keyframes after it: a sweep from the oldest has not solved them yet.
-  for (std::size_t k = 0; k < end; ++k) {
+  // A chunk of the first pass leaves out the keyframes after it: a sweep from the oldest has not
+  // solved them yet. A later pass holds them fixed.
+  const std::size_t last = bounded && later_fixed ? poses.size() : end;
+  for (std::size_t k = 0; k < last; ++k) {
     const std::int64_t id = poses[k].first.value();
     if (!used_keyframes.count(id)) continue;
-    const bool fixed = k == 0 || (bounded && k < first_free);
+    const bool fixed = k == 0 || (bounded && (k < first_free || k >= end));
     problem.keyframes.push_back({poses[k].first, poses[k].second, fixed});
     for (const auto& ob : observations_.at(id)) {
       if (used_landmarks.count(ob.landmark.value())) problem.observations.push_back(ob);

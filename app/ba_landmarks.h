@@ -56,9 +56,13 @@ class BaLandmarks {
   /// and holding them at their unsolved poses pulled a chunked solve 0.13 m off the one-shot solve
   /// of the same problem (test BaLandmarks.ChunkedGlobalBaMatchesOneGlobalSolve: 2 mm without
   /// them). Without end_free the adjuster's window holds the older keyframes.
+  /// With `later_fixed` (a later pass of the sweep, when every keyframe has been solved once)
+  /// the keyframes after the chunk that observe its landmarks are in the problem too, fixed: a
+  /// loop between the chunk and a later part of the run then constrains the chunk (test
+  /// BaLandmarks.SecondChunkPassTakesTheLoopsBetweenChunks).
   optimization::BaProblem Problem(const std::vector<std::pair<KeyframeId, Pose>>& poses,
                                   std::size_t first_free, const optimization::PinholeParams& camera,
-                                  std::size_t end_free = 0) const;
+                                  std::size_t end_free = 0, bool later_fixed = false) const;
   /// Takes a solved problem's landmark positions.
   void Update(const optimization::BaProblem& solved);
   /// Moves the landmarks only `keyframe` observes by `correction` (T_new T_old^-1 of the

@@ -40,6 +40,9 @@ void BaThreadOptions::Check() const {
   if (global_every_keyframes < 0) {
     throw InputError(ErrorContext{"", 0, "ba.global_every_keyframes"}, "must be >= 0");
   }
+  if (global_chunk_passes < 1) {
+    throw InputError(ErrorContext{"", 0, "ba.global_chunk_passes"}, "must be >= 1");
+  }
   if (global_max_keyframes < 0 || global_max_keyframes == 1) {
     throw InputError(ErrorContext{"", 0, "ba.global_max_keyframes"}, "must be 0 or >= 2");
   }
@@ -995,8 +998,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       // One solve over poses[first_free, end_free) (end_free 0: to the newest) and its write-back.
       auto solve = [&](const std::vector<std::pair<KeyframeId, Pose>>& poses,
-                       std::size_t first_free, std::size_t end_free) {
-        optimization::BaProblem problem = landmarks.Problem(poses, first_free, camera, end_free);
+                       std::size_t first_free, std::size_t end_free, bool later_fixed) {
+        optimization::BaProblem problem =
+            landmarks.Problem(poses, first_free, camera, end_free, later_fixed);
         s.ba_running = true;
         const auto t0 = Clock::now();
         optimization::BaResult result;
@@ -1083,9 +1087,14 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         // A global BA over more keyframes than ba.global_max_keyframes runs as overlapping chunks
         // of that many free keyframes, oldest first (each starts from the poses and landmarks
         // the previous chunks solved; the rest fixed): its memory is a chunk's, not the run's.
-        for (const auto& [begin, end] : GlobalBaChunks(poses.size(), max_keyframes)) {
-          solve(begin == 0 ? poses : absorbed_poses(), begin, end);
-          if (!final && s.ba_abort) break;  // a new keyframe waits
+        // ba.global_chunk_passes: further sweeps hold the keyframes after each chunk fixed.
+        bool aborted = false;
+        for (int pass = 0; pass < o.ba.global_chunk_passes && !aborted; ++pass) {
+          for (const auto& [begin, end] : GlobalBaChunks(poses.size(), max_keyframes)) {
+            solve(begin == 0 && pass == 0 ? poses : absorbed_poses(), begin, end, pass > 0);
+            aborted = !final && s.ba_abort;
+            if (aborted) break;  // a new keyframe waits
+          }
         }
       } else {
         if (window > 0 && o.loop.ba_max_keyframes > 0 && do_global) {
@@ -1095,7 +1104,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         const std::size_t first_free = window > 0 && poses.size() > static_cast<std::size_t>(window)
                                            ? poses.size() - static_cast<std::size_t>(window)
                                            : 0;
-        solve(poses, first_free, 0);
+        solve(poses, first_free, 0, false);
       }
       // A global solve's memory back to the system: the RSS is what a user's budget sees.
       if (do_global) ReleaseFreeHeap();

@@ -73,6 +73,10 @@ struct BaThreadOptions {
   /// through the street, one long loop with 1 709 keyframes (chunks of 1 000: t_rel 0.47 % against
   /// 0.31 %): the default keeps runs of that size one solve.
   int global_max_keyframes = 2000;
+  /// Sweeps of that chunked global BA: the first leaves the keyframes after each chunk out; each
+  /// further one holds them fixed at their solved poses, so the loops between a chunk and the
+  /// later part of the run constrain it (BaLandmarks::Problem's later_fixed). >= 1.
+  int global_chunk_passes = 1;
   optimization::BaOptions global;
   /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
   /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker). Off by

@@ -73,6 +73,8 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
       {"ba.global_max_keyframes", T::kInt, "2000",
        "a global BA over more keyframes runs as overlapping chunks of this many; 0 = one solve"},
+      {"ba.global_chunk_passes", T::kInt, "1",
+       "sweeps of a chunked global BA; later ones hold the keyframes after each chunk fixed"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.global_linear_solver", T::kString, "sparse_schur",
        "global BA's linear solver: sparse_schur, dense_schur or iterative_schur"},
@@ -203,6 +205,7 @@ int RunRun(const RunArgs& args) {
   o.ba.global_every_keyframes = config.GetInt("ba.global_every_keyframes");
   o.ba.global_at_end = config.GetBool("ba.global_at_end");
   o.ba.global_max_keyframes = config.GetInt("ba.global_max_keyframes");
+  o.ba.global_chunk_passes = config.GetInt("ba.global_chunk_passes");
   o.ba.correct_tracker = config.GetBool("ba.correct_tracker");
   o.ba.local.abort_keeps_progress = config.GetBool("ba.abort_keeps_progress");
   o.ba.cull_single_view_landmarks = config.GetBool("ba.cull_single_view_landmarks");

@@ -55,22 +55,28 @@ struct Street {
   std::size_t singles = 0;
 };
 
-Street MakeStreet(int keyframes, int shared, int singles_per_keyframe, double max_depth_m = 40.0) {
+// With lap_keyframes > 0 the drive starts again from the beginning every lap_keyframes keyframes
+// (keyframe k is where keyframe k mod lap_keyframes was, with its own noise): laps that see the
+// same points, as a loop closure gives them.
+Street MakeStreet(int keyframes, int shared, int singles_per_keyframe, double max_depth_m = 40.0,
+                  int lap_keyframes = 0) {
   Street st;
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   std::normal_distribution<double> n01(0.0, 1.0);
+  const int span = lap_keyframes > 0 ? std::min(lap_keyframes, keyframes) : keyframes;
   for (int k = 0; k < keyframes; ++k) {
+    const int place = k % span;
     Pose T = Pose::Identity();
-    T.linear() = Eigen::AngleAxisd(0.05 * std::sin(0.4 * k), Eigen::Vector3d::UnitY()).matrix();
-    T.translation() = Eigen::Vector3d(0.3 * std::sin(0.3 * k), 0.0, 1.0 * k);
+    T.linear() = Eigen::AngleAxisd(0.05 * std::sin(0.4 * place), Eigen::Vector3d::UnitY()).matrix();
+    T.translation() = Eigen::Vector3d(0.3 * std::sin(0.3 * place), 0.0, 1.0 * place);
     st.gt.push_back(T);
   }
   st.observations.resize(static_cast<std::size_t>(keyframes));
   for (int i = 0; i < shared; ++i) {
     const double side = u01(rng) < 0.5 ? -1.0 : 1.0;
     const Eigen::Vector3d p(side * (4.0 + 2.0 * u01(rng)), -3.0 + 4.5 * u01(rng),
-                            2.0 + (keyframes + 10.0) * u01(rng));
+                            2.0 + (span + 10.0) * u01(rng));
     std::vector<BaObservation> seen;
     for (int k = 0; k < keyframes; ++k) {
       BaObservation ob;
@@ -289,6 +295,75 @@ TEST(BaLandmarks, ChunkedGlobalBaMatchesOneGlobalSolve) {
   EXPECT_LT(global_m, 0.05);
   EXPECT_LT(chunked_m, 0.05);
   EXPECT_LT(apart_m, 0.01);  // a chunk that also held the unsolved keyframes after it: 0.13 m
+}
+
+// The chunked final BA over two laps of a 20-keyframe street (keyframes 20..39 see what 0..19
+// saw), the poses drifting: the first pass's early chunks leave out the second lap, whose
+// keyframes were not solved yet, so the loop between the laps does not constrain them; a second
+// pass (ba.global_chunk_passes), with the keyframes after each chunk fixed at their solved poses,
+// takes it and comes closer to one global solve.
+TEST(BaLandmarks, SecondChunkPassTakesTheLoopsBetweenChunks) {
+  constexpr int kKeyframes = 40;
+  Street st = MakeStreet(kKeyframes, 1200, 0, 12.0, 20);
+  // Odometry drift on top of the noise: 1 cm and 0.05 degrees of yaw more per keyframe.
+  for (int k = 1; k < kKeyframes; ++k) {
+    Pose& T = st.poses[static_cast<std::size_t>(k)].second;
+    T.translation() += 0.01 * k * Eigen::Vector3d(1.0, 0.2, 0.0);
+    T.linear() =
+        Eigen::AngleAxisd(0.05 * M_PI / 180.0 * k, Eigen::Vector3d::UnitY()).matrix() * T.linear();
+  }
+  BaLandmarks one, chunked;
+  for (const auto& [id, p] : st.initial) {
+    one.Set(id, p);
+    chunked.Set(id, p);
+  }
+  for (int k = 0; k < kKeyframes; ++k) {
+    one.AddKeyframe(KeyframeId(k), st.observations[k]);
+    chunked.AddKeyframe(KeyframeId(k), st.observations[k]);
+  }
+  optimization::BaOptions options;  // global
+  options.function_tolerance = 1e-12;
+  options.max_iterations = 100;
+  const optimization::BundleAdjuster ba(options);
+  optimization::BaProblem whole = one.Problem(st.poses, 0, Cam());
+  ASSERT_TRUE(ba.Solve(&whole).summary.usable);
+
+  std::vector<std::pair<KeyframeId, Pose>> poses = st.poses;
+  auto apart_m = [&] {
+    double m = 0.0;
+    for (std::size_t k = 0; k < poses.size(); ++k) {
+      m = std::max(m,
+                   (poses[k].second.translation() - whole.keyframes[k].T_w_c.translation()).norm());
+    }
+    return m;
+  };
+  double after_pass[2] = {0.0, 0.0};
+  for (int pass = 0; pass < 2; ++pass) {
+    for (const auto& [begin, end] : GlobalBaChunks(poses.size(), 10)) {
+      optimization::BaProblem p = chunked.Problem(poses, begin, Cam(), end, pass > 0);
+      bool any_later = false;
+      for (const auto& kf : p.keyframes) {
+        const auto k = static_cast<std::size_t>(kf.id.value());
+        any_later = any_later || k >= end;
+        EXPECT_EQ(kf.fixed, k == 0 || k < begin || k >= end) << "keyframe " << k;
+      }
+      // The second lap sees the first chunk's points: in the problem, fixed, in the second pass.
+      if (begin == 0) EXPECT_EQ(any_later, pass > 0);
+      ASSERT_TRUE(ba.Solve(&p).summary.usable);
+      for (const auto& kf : p.keyframes)
+        poses[static_cast<std::size_t>(kf.id.value())].second = kf.T_w_c;
+      chunked.Update(p);
+    }
+    after_pass[pass] = apart_m();
+  }
+  std::printf(
+      "[ figure ] two laps, chunks of 10: apart from one global solve after pass 1 %.4f m, "
+      "after pass 2 %.4f m\n",
+      after_pass[0], after_pass[1]);
+  // Measured 12.0 -> 9.4 mm; more passes stay there (9.5, 9.3 mm: each chunk's outlier rejection
+  // and the landmarks outside it keep a sweep from reaching the one-shot solve exactly).
+  EXPECT_LT(after_pass[1], 0.85 * after_pass[0]);
+  EXPECT_LT(after_pass[1], 0.015);
 }
 
 BaObservation Ob(std::int64_t k, std::int64_t l) {

@@ -256,6 +256,15 @@ TEST_F(RunCli, BadConfigIsOneLineNamingTheKey) {
                        &out),
             2);
   EXPECT_THAT(out, HasSubstr("pose_source"));
+  for (const char* set : {"ba.global_chunk_passes=0", "ba.global_linear_solver=cholesky"}) {
+    EXPECT_EQ(RunCommand(Dualgrid() + " run --data " + *dir_ / "room" + " --out " + *dir_ / "bad" +
+                             " --set " + set,
+                         &out),
+              2)
+        << set;
+    EXPECT_THAT(out, HasSubstr(std::string(set).substr(0, std::string(set).find('='))));
+    EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 1) << out;
+  }
 }
 
 TEST(RunCliRealData, KittiStereoWithBundleAdjustment) {
