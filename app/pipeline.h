@@ -68,15 +68,18 @@ struct BaThreadOptions {
   /// A global BA over more keyframes than this runs as overlapping chunks of this many free
   /// keyframes (stride half of it), oldest first, earlier keyframes fixed and later ones left out
   /// (GlobalBaChunks, BaLandmarks::Problem): its memory stops growing with
-  /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe. A sweep of chunks
-  /// matched the one-shot solve on the laps run (ATE 0.222 m both) but not on KITTI 00 driven
-  /// through the street, one long loop with 1 709 keyframes (chunks of 1 000: t_rel 0.47 % against
-  /// 0.31 %): the default keeps runs of that size one solve.
+  /// the run (docs/benchmarks.md "11 laps"). 0 = one solve over every keyframe. One sweep of
+  /// chunks matched the one-shot solve on the laps run (ATE 0.222 m both) but not on KITTI 00
+  /// driven through the street, one long loop with 1 709 keyframes (chunks of 1 000: t_rel 0.47 %
+  /// against 0.31 %); two sweeps (global_chunk_passes) came back to 0.31 %, yet the default keeps
+  /// runs of that size one solve (ATE 0.59 m against 0.63 m with two sweeps of 1 000).
   int global_max_keyframes = 2000;
   /// Sweeps of that chunked global BA: the first leaves the keyframes after each chunk out; each
   /// further one holds them fixed at their solved poses, so the loops between a chunk and the
-  /// later part of the run constrain it (BaLandmarks::Problem's later_fixed). >= 1.
-  int global_chunk_passes = 1;
+  /// later part of the run constrain it (BaLandmarks::Problem's later_fixed). >= 1. On KITTI 00
+  /// with chunks of 1 000 a second pass brought t_rel from 0.47 % back to 0.31 % (one solve:
+  /// 0.31 %; docs/pipeline.md "Bounded solves").
+  int global_chunk_passes = 2;
   optimization::BaOptions global;
   /// The tracker takes each usable solve's landmark positions (in its odometry frame, through the
   /// newest solved keyframe) and tracks the next frames against them (ba.correct_tracker). Off by

@@ -73,7 +73,7 @@ std::vector<ConfigKey> RunConfigSchema() {
       {"ba.global_at_end", T::kBool, "true", "a global BA after the last frame"},
       {"ba.global_max_keyframes", T::kInt, "2000",
        "a global BA over more keyframes runs as overlapping chunks of this many; 0 = one solve"},
-      {"ba.global_chunk_passes", T::kInt, "1",
+      {"ba.global_chunk_passes", T::kInt, "2",
        "sweeps of a chunked global BA; later ones hold the keyframes after each chunk fixed"},
       {"ba.global_max_iterations", T::kInt, "30", "global BA: Ceres iterations"},
       {"ba.global_linear_solver", T::kString, "sparse_schur",

@@ -252,8 +252,11 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   // up while it was solving into one problem, so the count depends on the machine: at least one
   // local and the global, at most one run per keyframe after the first plus the final one.
   EXPECT_GE(c.ba_runs, 2u);
-  // ... plus the final BA's chunks after its first.
-  EXPECT_LE(c.ba_runs, c.keyframes + GlobalBaChunks(c.keyframes, 6).size() - 1);
+  // ... plus the final BA's chunks after its first, in each of its passes.
+  EXPECT_LE(c.ba_runs, c.keyframes +
+                           static_cast<std::size_t>(o.ba.global_chunk_passes) *
+                               GlobalBaChunks(c.keyframes, 6).size() -
+                           1);
   EXPECT_GE(c.global_ba_runs, 1u);
   EXPECT_GE(c.refreshes, 1u);
   // No frame is lost through the snapshots, catch-ups and swaps: every frame read (none lost or
