@@ -348,7 +348,9 @@ TEST(BaLandmarks, SecondChunkPassTakesTheLoopsBetweenChunks) {
         EXPECT_EQ(kf.fixed, k == 0 || k < begin || k >= end) << "keyframe " << k;
       }
       // The second lap sees the first chunk's points: in the problem, fixed, in the second pass.
-      if (begin == 0) EXPECT_EQ(any_later, pass > 0);
+      if (begin == 0) {
+        EXPECT_EQ(any_later, pass > 0);
+      }
       ASSERT_TRUE(ba.Solve(&p).summary.usable);
       for (const auto& kf : p.keyframes)
         poses[static_cast<std::size_t>(kf.id.value())].second = kf.T_w_c;
