@@ -233,6 +233,23 @@ TEST(BaLandmarks, GlobalBaChunksCoverEveryKeyframeWithHalfOverlap) {
   EXPECT_EQ(GlobalBaChunks(0, 4), (Chunks{{0, 0}}));
 }
 
+// A BaLandmarks holding the street's landmarks and every keyframe's observations.
+BaLandmarks Loaded(const Street& st) {
+  BaLandmarks b;
+  for (const auto& [id, p] : st.initial) b.Set(id, p);
+  for (std::size_t k = 0; k < st.observations.size(); ++k)
+    b.AddKeyframe(KeyframeId(static_cast<std::int64_t>(k)), st.observations[k]);
+  return b;
+}
+
+// A global BA run to convergence, so that solves of the same problem can be compared.
+optimization::BundleAdjuster ConvergedGlobalBa() {
+  optimization::BaOptions options;  // global
+  options.function_tolerance = 1e-12;
+  options.max_iterations = 100;
+  return optimization::BundleAdjuster(options);
+}
+
 // The bounded final BA (ba.global_max_keyframes): chunks of 10 free keyframes over a 36-keyframe
 // street, each from the previous chunks' solution, end within a few millimetres of one global
 // solve — both far closer to the ground truth than the perturbed start — and a chunk's problem
@@ -240,19 +257,9 @@ TEST(BaLandmarks, GlobalBaChunksCoverEveryKeyframeWithHalfOverlap) {
 TEST(BaLandmarks, ChunkedGlobalBaMatchesOneGlobalSolve) {
   constexpr int kKeyframes = 36;
   const Street st = MakeStreet(kKeyframes, 2000, 10, 12.0);  // each point in view for ~10 m
-  BaLandmarks one, chunked;
-  for (const auto& [id, p] : st.initial) {
-    one.Set(id, p);
-    chunked.Set(id, p);
-  }
-  for (int k = 0; k < kKeyframes; ++k) {
-    one.AddKeyframe(KeyframeId(k), st.observations[k]);
-    chunked.AddKeyframe(KeyframeId(k), st.observations[k]);
-  }
-  optimization::BaOptions options;  // global
-  options.function_tolerance = 1e-12;
-  options.max_iterations = 100;
-  const optimization::BundleAdjuster ba(options);
+  const BaLandmarks one = Loaded(st);
+  BaLandmarks chunked = Loaded(st);
+  const optimization::BundleAdjuster ba = ConvergedGlobalBa();
 
   optimization::BaProblem whole = one.Problem(st.poses, 0, Cam());
   ASSERT_TRUE(ba.Solve(&whole).summary.usable);
@@ -312,19 +319,9 @@ TEST(BaLandmarks, SecondChunkPassTakesTheLoopsBetweenChunks) {
     T.linear() =
         Eigen::AngleAxisd(0.05 * M_PI / 180.0 * k, Eigen::Vector3d::UnitY()).matrix() * T.linear();
   }
-  BaLandmarks one, chunked;
-  for (const auto& [id, p] : st.initial) {
-    one.Set(id, p);
-    chunked.Set(id, p);
-  }
-  for (int k = 0; k < kKeyframes; ++k) {
-    one.AddKeyframe(KeyframeId(k), st.observations[k]);
-    chunked.AddKeyframe(KeyframeId(k), st.observations[k]);
-  }
-  optimization::BaOptions options;  // global
-  options.function_tolerance = 1e-12;
-  options.max_iterations = 100;
-  const optimization::BundleAdjuster ba(options);
+  const BaLandmarks one = Loaded(st);
+  BaLandmarks chunked = Loaded(st);
+  const optimization::BundleAdjuster ba = ConvergedGlobalBa();
   optimization::BaProblem whole = one.Problem(st.poses, 0, Cam());
   ASSERT_TRUE(ba.Solve(&whole).summary.usable);
 
