@@ -98,7 +98,7 @@ struct BaThreadOptions {
   /// observation of a landmark is fitted exactly by the landmark and constrains no pose. On the
   /// 5 000-frame laps run they are 64 % of the landmarks (docs/benchmarks.md "11 laps"). A loop
   /// closure that matches one brings it back from the match keyframe's stored observation. On by
-  /// default since the solves are bounded (2026-12-22): before, three of four laps runs with it
+  /// default since the solves are bounded (2026-12-21): before, three of four laps runs with it
   /// diverged through their loops; since, every run was stable (two laps runs, KITTI 00: same
   /// errors, BA state 128 -> 69 MB at 5 000 frames).
   bool cull_single_view_landmarks = true;
