@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "app/commands.h"
+#include "app/mapping_setup.h"
 #include "bench/bench_files.h"
 #include "core/error.h"
 #include "core/timing.h"
@@ -64,6 +65,14 @@ void AddBenchCommand(CLI::App* app, BenchArgs* args) {
   integrate->add_option("--voxel-size", args->voxel_size_m, "Voxel edge, m")->capture_default_str();
   integrate->add_option("--noise", args->noise_sigma_m, "Gaussian depth noise sigma, m")
       ->capture_default_str();
+  integrate
+      ->add_option("--integrators", args->integrators,
+                   "Integrators to time, comma list (weighted first)")
+      ->delimiter(',')
+      ->capture_default_str();
+  integrate->add_option("--set", args->sets,
+                        "Override a mapping key of the integrators: key=value (repeatable), "
+                        "e.g. rfusion.iterations=2");
   integrate->add_option("--out", args->out, "Write the figures as JSON to this file");
   args->integrate = integrate;
   CLI::App* mapping = bench->add_subcommand(
@@ -180,14 +189,18 @@ int RunIntegrateBench(const BenchArgs& args) {
     synth::ApplyDepthNoise(noise, camera, view.cos_incidence, &rng, &view.depth);
     depth.push_back(view.depth);
   }
+  // The integrators' options: the mapping config's defaults (those of IntegratorOptions) and
+  // each --set.
+  const mapping::IntegratorOptions options = pipeline::IntegratorOptionsFromSets(args.sets);
   nlohmann::json j;
+  j["integrator_parameters"] = mapping::DescribeOptions(options);
   double weighted_revisit = 0.0, weighted_revisit_cpu = 0.0;
-  for (const char* name : {"weighted", "rls", "rfusion"}) {
+  for (const std::string& name : args.integrators) {
     mapping::TsdfGridOptions grid_options;
     grid_options.voxel_size_m = args.voxel_size_m;
     grid_options.truncation_m = 4.0 * args.voxel_size_m;
     mapping::TsdfGrid grid(grid_options);
-    const auto integrator = mapping::MakeIntegrator(name, {});
+    const auto integrator = mapping::MakeIntegrator(name, options);
     // rfusion also reports where its time goes (mean per revisiting call).
     const auto* rfusion = dynamic_cast<const mapping::RFusionIntegrator*>(integrator.get());
     mapping::RFusionStats stage_sum;
@@ -222,14 +235,14 @@ int RunIntegrateBench(const BenchArgs& args) {
       pass_ms[pass] = Percentile(ms, 50);
       pass_cpu_ms[pass] = Percentile(cpu_ms, 50);
     }
-    if (std::string(name) == "weighted") {
+    if (name == "weighted" || weighted_revisit == 0.0) {  // the ratios' baseline
       weighted_revisit = pass_ms[1];
       weighted_revisit_cpu = pass_cpu_ms[1];
     }
     std::printf(
         "bench integrate: %-8s 640x480 @ %.3f m: median %.1f ms allocating, %.1f ms "
         "revisiting (%.2fx weighted); CPU time %.1f / %.1f ms (%.2fx)\n",
-        name, args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit,
+        name.c_str(), args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit,
         pass_cpu_ms[0], pass_cpu_ms[1], pass_cpu_ms[1] / weighted_revisit_cpu);
     j[name] = {{"allocating_median_ms", pass_ms[0]},
                {"revisit_median_ms", pass_ms[1]},

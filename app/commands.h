@@ -85,6 +85,9 @@ struct BenchArgs {
   double voxel_size_m = 0.01;
   double noise_sigma_m = 0.01;
   std::string out;
+  // --- bench integrate ---
+  std::vector<std::string> integrators = {"weighted", "rls", "rfusion"};  ///< weighted first
+  std::vector<std::string> sets;  ///< mapping config keys "key=value" (docs/configuration.md)
   // --- bench mapping ---
   int mapping_frames = 20;               ///< frames of the synthetic room orbit
   int sor_frames = 3;                    ///< labelled clouds for SORF vs PCL SOR
@@ -177,6 +180,7 @@ struct NoiseRoomArgs {
   double stereo_baseline_m = 0.12;
   long samples = 100'000;  ///< GT samples for completeness
   std::uint64_t seed = 1;
+  std::vector<std::string> sets;  ///< mapping config keys "key=value" for the integrators
 };
 
 struct ExperimentArgs {

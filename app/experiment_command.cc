@@ -209,6 +209,9 @@ void AddExperimentCommand(CLI::App* app, ExperimentArgs* args) {
   room->add_option("--baseline", n.stereo_baseline_m, "Stereo baseline, m")->capture_default_str();
   room->add_option("--samples", n.samples, "GT samples for completeness")->capture_default_str();
   room->add_option("--seed", n.seed, "Noise seed")->capture_default_str();
+  room->add_option("--set", n.sets,
+                   "Override a mapping key of the integrators: key=value (repeatable), e.g. "
+                   "rfusion.block_sweeps=2");
   args->noise_room = room;
 
   // ExperimentArgs (app/commands.h) has no slot for pose-noise yet: its arguments live here,

@@ -1,9 +1,9 @@
 // `dualgrid experiment noise-room` (ALGORITHMS.md §9, thesis Table 6.1; docs/experiments.md):
 // the synthetic living room (io/synth) rendered along the built-in trajectories with clean,
 // ICL-NUIM Kinect-like and stereo-like (sigma_z = z^2 sigma_d / (f B)) depth, fused by each
-// integrator at the same voxel size with IntegratorOptions defaults, meshed, and compared with the
-// ground-truth mesh (eval/surface_eval.h): accuracy (mesh vertices -> GT: mean, median, p90) and
-// completeness (GT samples -> mesh: median distance, share within 2 voxels).
+// integrator at the same voxel size with IntegratorOptions defaults (or --set), meshed, and
+// compared with the ground-truth mesh (eval/surface_eval.h): accuracy (mesh vertices -> GT: mean,
+// median, p90) and completeness (GT samples -> mesh: median distance, share within 2 voxels).
 
 #include <chrono>
 #include <cmath>
@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "app/experiment_internal.h"
+#include "app/mapping_setup.h"
 #include "core/camera.h"
 #include "core/error.h"
 #include "eval/surface_eval.h"
@@ -78,6 +79,8 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
   const std::vector<std::string> noises = SplitList(args.noise, "--noise");
   CheckItems(noises, {"none", "kinect", "stereo"}, "--noise");
   const std::vector<std::string> names = SplitList(args.integrators, "--integrators");
+  const mapping::IntegratorOptions integrator_options =
+      pipeline::IntegratorOptionsFromSets(args.sets);
   CheckItems(names, {"weighted", "rls", "rfusion"}, "--integrators");
   const Camera camera = ParseResolution(args.resolution);
   if (!(args.voxel_size_m >= 0.002 && args.voxel_size_m <= 0.2)) {
@@ -151,7 +154,7 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
         std::string line = Format("[noise-room %zu/%zu] %-6s %-5s %3d frames:", run, runs,
                                   noise_name.c_str(), trajectory_name.c_str(), frames);
         for (const std::string& name : names) {
-          const auto integrator = mapping::MakeIntegrator(name, mapping::IntegratorOptions{});
+          const auto integrator = mapping::MakeIntegrator(name, integrator_options);
           mapping::TsdfGridOptions run_grid = grid_options;
           if (args.truncation_voxels == 0.0) {  // auto: from the first frame's noise estimate
             mapping::DepthNoiseEstimateOptions eo;
@@ -242,10 +245,11 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
   md << "# noise-room: accuracy and completeness (thesis Table 6.1, dualgrid version)\n\n";
   md << Format(
       "Room scene, %dx%d camera (f = %.1f px), voxel %.1f mm, truncation %.1f voxels, "
-      "IntegratorOptions defaults (constant weights), trajectories: %s. Accuracy = "
+      "integrator options `%s`, trajectories: %s. Accuracy = "
       "mesh vertices -> GT mesh; completeness = %ld GT samples -> mesh.",
       camera.width, camera.height, camera.fx, 1e3 * tau, args.truncation_voxels,
-      args.trajectories.c_str(), args.samples);
+      mapping::DescribeOptions(integrator_options).c_str(), args.trajectories.c_str(),
+      args.samples);
   if (!stereo_sigma_voxels.empty()) {
     md << Format(
         " Stereo noise sigma_z = z^2 sigma_d/(f B), sigma_d = %.2f px, B = %.3f m: "
@@ -316,7 +320,7 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
        {"stereo_sigma_px", stereo_sigma_px},
        {"stereo_baseline_m", args.stereo_baseline_m},
        {"seed", args.seed},
-       {"integrator_options", mapping::DescribeOptions(mapping::IntegratorOptions{})},
+       {"integrator_options", mapping::DescribeOptions(integrator_options)},
        {"stereo_sigma_voxels", {{"p10", stereo_p10}, {"median", stereo_p50}, {"p90", stereo_p90}}},
        {"rows", summary_rows}});
   return kExitOk;

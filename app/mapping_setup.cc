@@ -39,6 +39,8 @@ std::vector<ConfigKey> MappingConfigSchema() {
       {"rfusion.reference_weight", T::kDouble, "2",
        "RFusion w_ref of lambda = lambda0 w_ref / (w_ref + W)"},
       {"rfusion.iterations", T::kInt, "4", "RFusion Gauss-Seidel sweeps per frame"},
+      {"rfusion.block_sweeps", T::kInt, "1",
+       "RFusion Gauss-Seidel passes over a block per visit of a sweep (in cache)"},
       {"rfusion.relaxation", T::kDouble, "1.3", "RFusion over-relaxation omega in (0, 2); 1 = GS"},
       {"rfusion.noise_knee_voxels", T::kDouble, "0.25",
        "RFusion: depth noise (voxels) that gets lambda0; lambda scales with noise^2; 0 = off"},
@@ -94,11 +96,20 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   o.rfusion_lambda0 = c.GetDouble("rfusion.lambda0");
   o.rfusion_reference_weight = c.GetDouble("rfusion.reference_weight");
   o.rfusion_iterations = c.GetInt("rfusion.iterations");
+  o.rfusion_block_sweeps = c.GetInt("rfusion.block_sweeps");
   o.rfusion_relaxation = c.GetDouble("rfusion.relaxation");
   o.rfusion_noise_knee_voxels = c.GetDouble("rfusion.noise_knee_voxels");
   o.rfusion_max_lambda_scale = c.GetDouble("rfusion.max_lambda_scale");
   o.rfusion_clamp_epsilon = c.GetDouble("rfusion.clamp_epsilon");
   return o;
+}
+
+mapping::IntegratorOptions IntegratorOptionsFromSets(const std::vector<std::string>& assignments) {
+  cli::Config config(MappingConfigSchema());
+  config.Load("", assignments);
+  const mapping::IntegratorOptions options = IntegratorOptionsFrom(config);
+  options.Check();
+  return options;
 }
 
 DepthFilterOptions DepthFilterOptionsFrom(const Config& config) {

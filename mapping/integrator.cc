@@ -74,6 +74,9 @@ void IntegratorOptions::Check() const {
   if (rfusion_iterations < 1) {
     Fail("rfusion_iterations", ">= 1", static_cast<double>(rfusion_iterations));
   }
+  if (rfusion_block_sweeps < 1) {
+    Fail("rfusion_block_sweeps", ">= 1", static_cast<double>(rfusion_block_sweeps));
+  }
   if (!std::isfinite(rfusion_relaxation) || rfusion_relaxation <= 0.0 ||
       rfusion_relaxation >= 2.0) {
     Fail("rfusion_relaxation", "in (0, 2)", rfusion_relaxation);
@@ -172,6 +175,7 @@ std::string DescribeOptions(const IntegratorOptions& o) {
   add("rfusion_max_lambda_scale", Num(o.rfusion_max_lambda_scale));
   add("rfusion_reference_weight", Num(o.rfusion_reference_weight));
   add("rfusion_iterations", std::to_string(o.rfusion_iterations));
+  add("rfusion_block_sweeps", std::to_string(o.rfusion_block_sweeps));
   add("rfusion_relaxation", Num(o.rfusion_relaxation));
   add("rfusion_clamp_epsilon", Num(o.rfusion_clamp_epsilon));
   return s;

@@ -85,6 +85,11 @@ struct IntegratorOptions {
   /// Gauss-Seidel sweeps over the frame's band voxels per frame (>= 1), warm started from the
   /// weighted result.
   int rfusion_iterations = 4;
+  /// Gauss-Seidel passes over one block's band per visit of a sweep (>= 1): the block's values
+  /// and its neighbours' halo are read once per visit and the passes run in cache (temporal
+  /// blocking; docs/mapping.md "RFusion"). A voxel gets rfusion_iterations * rfusion_block_sweeps
+  /// updates per frame; 1 = one pass per sweep.
+  int rfusion_block_sweeps = 1;
   /// Over-relaxation omega of the sweeps, in (0, 2): 1 = Gauss-Seidel; above 1 (SOR) converges
   /// in fewer sweeps on these systems (docs/mapping.md "RFusion").
   double rfusion_relaxation = 1.3;

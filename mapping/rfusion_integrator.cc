@@ -684,8 +684,10 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
     // 5. rfusion_iterations sweeps: even blocks in parallel, then odd ones (never face-adjacent),
     // each on a padded copy of its values and two layers of its neighbours', read from the leaves:
     // D is the iterate (every voxel of S outside the band holds the weighted result since step 1,
-    // band voxels are written back after each block's turn).
+    // band voxels are written back after each block's turn). A turn makes rfusion_block_sweeps
+    // passes over the block's band on the padded copy.
     const float omega = static_cast<float>(options_.rfusion_relaxation);
+    const int block_sweeps = options_.rfusion_block_sweeps;
     const auto x_of = [](const SolveBlock& n) { return n.x; };
     // Blocks of one parity are independent, so their order within a phase does not change the
     // result; every other phase runs backwards, starting with the blocks (and neighbours) the
@@ -701,18 +703,20 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
           FillPadded(blocks, sb, x_of, 0.0f, pad.data());
           const std::vector<BandVoxel>& band = ws.frame[b].band;
           float* const xp = pad.data();
-          for (const BandVoxel& v : band) {
-            const float* c = xp + v.padded;
-            float gs = v.r;
-            for (int a = 0; a < 3; ++a) {
-              const int st = kStride[a];
-              const float lo = c[-st], hi = c[st];
-              const float own = static_cast<float>((v.own_axes >> a) & 1) * v.own;
-              gs += own * (lo + hi) + v.lo[a] * (2.0f * lo - c[-2 * st]) +
-                    v.hi[a] * (2.0f * hi - c[2 * st]);
+          for (int pass = 0; pass < block_sweeps; ++pass) {
+            for (const BandVoxel& v : band) {
+              const float* c = xp + v.padded;
+              float gs = v.r;
+              for (int a = 0; a < 3; ++a) {
+                const int st = kStride[a];
+                const float lo = c[-st], hi = c[st];
+                const float own = static_cast<float>((v.own_axes >> a) & 1) * v.own;
+                gs += own * (lo + hi) + v.lo[a] * (2.0f * lo - c[-2 * st]) +
+                      v.hi[a] * (2.0f * hi - c[2 * st]);
+              }
+              // Successive over-relaxation; omega = 1 is plain Gauss-Seidel.
+              xp[v.padded] += omega * (gs - xp[v.padded]);
             }
-            // Successive over-relaxation; omega = 1 is plain Gauss-Seidel.
-            xp[v.padded] += omega * (gs - xp[v.padded]);
           }
           float* D = sb.refs.tsdf->buffer().data();
           for (const BandVoxel& v : band) D[kPaddedToLocal[v.padded]] = xp[v.padded];

@@ -18,7 +18,10 @@
 // from the weighted result (W xbar + w y) / (W + w). The stencil reaches two voxels into the
 // face-adjacent blocks, so blocks of equal parity (bx + by + bz even / odd) never share an unknown
 // or a term: each sweep updates the even blocks in parallel (TBB), then the odd ones, which is an
-// exact, deterministic Gauss-Seidel sweep over all of S. Only voxels touched by a kept difference
+// exact, deterministic Gauss-Seidel sweep over all of S. With rfusion_block_sweeps = k > 1 each
+// block's visit makes k passes over its band before the next block reads it (a block
+// Gauss-Seidel / multiplicative Schwarz order, still deterministic): the block's values and halo
+// are read once per visit and the k passes run in cache. Only voxels touched by a kept difference
 // term are iterated; the others keep the weighted result. IntegrateExact solves the same system
 // with a sparse LDLT factorisation (Eigen), the reference for tests and tiny grids.
 // With rfusion_lambda0 = 0 the update is §3 / §4 (alpha = 1) to float rounding.
@@ -50,7 +53,8 @@ class RFusionIntegrator : public Integrator {
   /// Calls options.Check().
   explicit RFusionIntegrator(const IntegratorOptions& options);
   std::string Name() const override { return "rfusion"; }
-  /// Per-block Gauss-Seidel solve (rfusion_iterations sweeps), see the file comment.
+  /// Per-block Gauss-Seidel solve (rfusion_iterations sweeps of rfusion_block_sweeps passes per
+  /// block), see the file comment.
   void Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c, TsdfGrid* grid,
                  const cv::Mat& color = {}, const PoseUncertainty& pose_uncertainty = {}) override;
   /// Integrate, reporting the solve's figures in `stats` (may be null).

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "app/config.h"
+#include "app/mapping_setup.h"
 #include "core/error.h"
 #include "tests/support/test_support.h"
 
@@ -82,6 +83,20 @@ TEST(Config, WrongTypesAndMalformedInput) {
   EXPECT_THAT(ErrorOf([&] { c.Set("voxel_size_m"); }), HasSubstr("key=value"));
   EXPECT_THAT(ErrorOf([&] { c.Set("nokey=1"); }), HasSubstr("nokey"));
   EXPECT_THAT(ErrorOf([&] { c.Set("voxel_size_m=nan"); }), HasSubstr("expected a number"));
+}
+
+TEST(MappingConfig, DefaultsAreTheIntegratorDefaultsAndSetReachesTheOptions) {
+  // `dualgrid bench integrate` builds its integrators from this schema: with no --set they must
+  // be the integrators a caller of MakeIntegrator(name, {}) gets.
+  Config c(pipeline::MappingConfigSchema());
+  EXPECT_EQ(mapping::DescribeOptions(pipeline::IntegratorOptionsFrom(c)),
+            mapping::DescribeOptions(mapping::IntegratorOptions{}));
+  c.Load("", {"rfusion.block_sweeps=3", "rfusion.iterations=2"});
+  const mapping::IntegratorOptions o = pipeline::IntegratorOptionsFrom(c);
+  EXPECT_EQ(o.rfusion_block_sweeps, 3);
+  EXPECT_EQ(o.rfusion_iterations, 2);
+  EXPECT_THAT(ErrorOf([&] { c.Set("rfusion.block_sweeps=two"); }),
+              HasSubstr("rfusion.block_sweeps"));
 }
 
 }  // namespace

@@ -75,15 +75,20 @@ TEST(RFusionOptions, CheckNamesTheKeysAndDescribeListsThem) {
   o.rfusion_iterations = 0;
   EXPECT_THAT(InputErrorMessage([&] { o.Check(); }), HasSubstr("key 'rfusion_iterations'"));
   o = {};
+  o.rfusion_block_sweeps = 0;
+  EXPECT_THAT(InputErrorMessage([&] { o.Check(); }), HasSubstr("key 'rfusion_block_sweeps'"));
+  o = {};
   o.rfusion_clamp_epsilon = 1.0;
   EXPECT_THAT(InputErrorMessage([&] { o.Check(); }), HasSubstr("key 'rfusion_clamp_epsilon'"));
   o = {};
   o.rfusion_lambda0 = 0.5;
   o.rfusion_iterations = 7;
+  o.rfusion_block_sweeps = 3;
   const std::string description = DescribeOptions(o);
   EXPECT_THAT(description, HasSubstr("rfusion_lambda0=0.5"));
   EXPECT_THAT(description, HasSubstr("rfusion_reference_weight=2"));
   EXPECT_THAT(description, HasSubstr("rfusion_iterations=7"));
+  EXPECT_THAT(description, HasSubstr("rfusion_block_sweeps=3"));
   EXPECT_THAT(description, HasSubstr("rfusion_clamp_epsilon=0.001"));
 }
 
@@ -153,6 +158,36 @@ TEST(RFusionIntegrator, BlockSolverMatchesTheExactReference) {
               worst_weighted);
   EXPECT_LT(worst, 1e-3);
   EXPECT_GT(worst_weighted, 0.05) << "the regularisation must matter in this test";
+}
+
+TEST(RFusionIntegrator, BlockSweepsApproachTheExactReferenceFaster) {
+  // rfusion_block_sweeps = k makes k passes per block visit. Against the exact solve of the same
+  // frame from the same prior: 2 sweeps of 3 passes must be closer than 2 sweeps of 1 pass (the
+  // extra passes do work) and 20 x 3 passes must converge like 60 sweeps of one pass.
+  const test::RoomFrames room = NoisyRoom(test::SmallCamera(), 2, 0.06, 11);
+  IntegratorOptions o;
+  o.rfusion_lambda0 = 1.0;
+  o.rfusion_noise_knee_voxels = 0.0;
+  TsdfGrid prior(GridOptions(0.04, 0.12));
+  MakeIntegrator("weighted", o)->Integrate(room.depth[0], room.camera, room.poses[0], &prior);
+  TsdfGrid exact = prior.Clone();
+  RFusionIntegrator(o).IntegrateExact(room.depth[1], room.camera, room.poses[1], &exact, {},
+                                      nullptr);
+  auto error = [&](int iterations, int block_sweeps) {
+    IntegratorOptions oi = o;
+    oi.rfusion_iterations = iterations;
+    oi.rfusion_block_sweeps = block_sweeps;
+    TsdfGrid gs = prior.Clone();
+    RFusionIntegrator(oi).Integrate(room.depth[1], room.camera, room.poses[1], &gs);
+    const GridDiff d = Compare(exact, gs);
+    EXPECT_EQ(d.missing, 0u);
+    std::printf("[ rfusion block sweeps ] %d sweeps x %d passes: max |dD| = %.3g\n", iterations,
+                block_sweeps, d.max_dd);
+    return d.max_dd;
+  };
+  const double one_pass = error(2, 1), three_passes = error(2, 3), converged = error(20, 3);
+  EXPECT_LT(three_passes, 0.8 * one_pass);
+  EXPECT_LT(converged, 1e-3);
 }
 
 TEST(RFusionIntegrator, LeavesAPerfectPlaneUntouched) {
