@@ -191,7 +191,7 @@ int RunIntegrateBench(const BenchArgs& args) {
   }
   // The integrators' options: the mapping config's defaults (those of IntegratorOptions) and
   // each --set.
-  const mapping::IntegratorOptions options = pipeline::IntegratorOptionsFromSets(args.sets);
+  const mapping::IntegratorOptions options = pipeline::IntegratorOptionsFrom(pipeline::MappingConfigFromSets(args.sets));
   nlohmann::json j;
   j["integrator_parameters"] = mapping::DescribeOptions(options);
   double weighted_revisit = 0.0, weighted_revisit_cpu = 0.0;

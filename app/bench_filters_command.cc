@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "app/commands.h"
+#include "app/mapping_setup.h"
 #include "core/error.h"
 #include "io/json_io.h"
 #include "io/synth/noise.h"
@@ -44,6 +45,9 @@ void AddBenchFiltersCommand(CLI::App* app, BenchFiltersArgs* args) {
       ->capture_default_str();
   sub->add_option("--tvr-tgv-weight", args->tvr_tgv_weight, "TVR alpha0 (noise units)")
       ->capture_default_str();
+  sub->add_option("--set", args->sets,
+                  "Override a mapping key of the filters: key=value (repeatable), e.g. "
+                  "sorf.active_fraction=0.04");
   sub->add_option("--out", args->out, "Write the figures as JSON to this file");
   args->command = sub;
 }
@@ -120,8 +124,10 @@ int RunBenchFilters(const BenchFiltersArgs& args) {
   const Camera camera{525, 525, 319.5, 239.5, 640, 480};
   const Trajectory traj = synth::MakeTrajectory(synth::SceneKind::kRoom,
                                                 synth::TrajectoryKind::kOrbit, args.frames, 30.0);
-  mapping::Sorf sorf(mapping::SorfOptions{});
-  mapping::SupportFilter support(mapping::SupportFilterOptions{});
+  const pipeline::DepthFilterOptions filter_options =
+      pipeline::DepthFilterOptionsFrom(pipeline::MappingConfigFromSets(args.sets));
+  mapping::Sorf sorf(filter_options.sorf);
+  mapping::SupportFilter support(filter_options.support);
   mapping::TvrOptions tvr_options;
   tvr_options.iterations = args.tvr_iterations;
   tvr_options.tv_weight = args.tvr_tv_weight;
@@ -173,12 +179,16 @@ int RunBenchFilters(const BenchFiltersArgs& args) {
     const OutlierScore& s = score[f];
     std::printf(
         "bench filters: %-7s 640x480, %zu frames (%s noise, %.1f %% outliers), one thread: median "
-        "%.2f ms wall, %.2f ms CPU; outlier recall %.4f, inlier loss %.5f\n",
+        "%.2f ms wall, %.2f ms CPU; outlier recall %.4f (sparse %.4f, clusters %.4f), inlier "
+        "loss %.5f\n",
         names[f], traj.size(), args.noise.c_str(), 100.0 * args.outlier_rate, Median(s.wall_ms),
-        Median(s.cpu_ms), s.Recall(), s.InlierLoss());
+        Median(s.cpu_ms), s.Recall(), s.Recall(synth::kSparseOutlier), s.Recall(synth::kCluster),
+        s.InlierLoss());
     j[names[f]] = {{"median_wall_ms", Median(s.wall_ms)},
                    {"median_cpu_ms", Median(s.cpu_ms)},
                    {"outlier_recall", s.Recall()},
+                   {"sparse_recall", s.Recall(synth::kSparseOutlier)},
+                   {"cluster_recall", s.Recall(synth::kCluster)},
                    {"inlier_loss", s.InlierLoss()}};
   }
   std::printf(

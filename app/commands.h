@@ -113,6 +113,7 @@ struct BenchFiltersArgs {
   int tvr_iterations = 50;
   double tvr_tv_weight = 1.0;
   double tvr_tgv_weight = 2.0;
+  std::vector<std::string> sets;  ///< mapping config keys "key=value" (sorf.*, support.*)
   std::string out;
 };
 

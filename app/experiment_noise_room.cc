@@ -80,7 +80,7 @@ int RunNoiseRoom(const NoiseRoomArgs& args) {
   CheckItems(noises, {"none", "kinect", "stereo"}, "--noise");
   const std::vector<std::string> names = SplitList(args.integrators, "--integrators");
   const mapping::IntegratorOptions integrator_options =
-      pipeline::IntegratorOptionsFromSets(args.sets);
+      pipeline::IntegratorOptionsFrom(pipeline::MappingConfigFromSets(args.sets));
   CheckItems(names, {"weighted", "rls", "rfusion"}, "--integrators");
   const Camera camera = ParseResolution(args.resolution);
   if (!(args.voxel_size_m >= 0.002 && args.voxel_size_m <= 0.2)) {

@@ -104,12 +104,10 @@ mapping::IntegratorOptions IntegratorOptionsFrom(const Config& c) {
   return o;
 }
 
-mapping::IntegratorOptions IntegratorOptionsFromSets(const std::vector<std::string>& assignments) {
+cli::Config MappingConfigFromSets(const std::vector<std::string>& assignments) {
   cli::Config config(MappingConfigSchema());
   config.Load("", assignments);
-  const mapping::IntegratorOptions options = IntegratorOptionsFrom(config);
-  options.Check();
-  return options;
+  return config;
 }
 
 DepthFilterOptions DepthFilterOptionsFrom(const Config& config) {

@@ -24,10 +24,10 @@ namespace dg::pipeline {
 std::vector<cli::ConfigKey> MappingConfigSchema();
 
 mapping::IntegratorOptions IntegratorOptionsFrom(const cli::Config& config);
-/// The integrator options of the mapping schema's defaults (IntegratorOptions{}) with each
-/// "key=value" of `assignments` applied (the --set of the bench and experiment commands); checked.
-/// Throws InputError naming the key.
-mapping::IntegratorOptions IntegratorOptionsFromSets(const std::vector<std::string>& assignments);
+/// The mapping schema's defaults (those of IntegratorOptions{}, SorfOptions{}, ...) with each
+/// "key=value" of `assignments` applied: the --set of the bench and experiment commands. Throws
+/// InputError naming the key.
+cli::Config MappingConfigFromSets(const std::vector<std::string>& assignments);
 
 /// The depth filters in the order given by the `filter` key (none, or a comma list of sorf,
 /// support, tvr) with their options.

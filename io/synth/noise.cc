@@ -100,12 +100,17 @@ void OutlierRemovalScore::Add(const cv::Mat& before, const cv::Mat& after, const
     for (int u = 0; u < before.cols; ++u) {
       if (!std::isfinite(before.at<float>(v, u))) continue;
       const bool gone = !std::isfinite(after.at<float>(v, u));
-      if (labels.at<std::uint8_t>(v, u) == kInlier) {
+      const std::uint8_t label = labels.at<std::uint8_t>(v, u);
+      if (label == kInlier) {
         ++inliers;
         inliers_lost += gone;
       } else {
         ++outliers;
         outliers_removed += gone;
+        if (label < 4) {
+          ++by_label[label];
+          removed_by_label[label] += gone;
+        }
       }
     }
   }

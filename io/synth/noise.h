@@ -58,11 +58,17 @@ cv::Mat InjectOutliers(const OutlierOptions& options, std::mt19937_64* rng, cv::
 /// outliers (any label but kInlier) removed and inliers lost. Add() accumulates frames.
 struct OutlierRemovalScore {
   std::size_t inliers = 0, inliers_lost = 0, outliers = 0, outliers_removed = 0;
+  /// Per OutlierLabel (index kFlyingPixel..kCluster; [kInlier] unused): outliers and removed.
+  std::size_t by_label[4] = {0, 0, 0, 0}, removed_by_label[4] = {0, 0, 0, 0};
   /// before / after: CV_32FC1 depth before and after the filter (removed = non-finite after);
   /// labels: the CV_8UC1 image InjectOutliers returned for `before`.
   void Add(const cv::Mat& before, const cv::Mat& after, const cv::Mat& labels);
   double Recall() const { return outliers ? double(outliers_removed) / double(outliers) : 0.0; }
   double InlierLoss() const { return inliers ? double(inliers_lost) / double(inliers) : 0.0; }
+  /// Recall over the outliers of one label; 0 when there were none.
+  double Recall(OutlierLabel label) const {
+    return by_label[label] ? double(removed_by_label[label]) / double(by_label[label]) : 0.0;
+  }
 };
 
 /// Adds N(0, sigma) intensity noise to an 8-bit image (any channel count), saturating.
