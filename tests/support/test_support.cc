@@ -69,4 +69,8 @@ std::string BinaryPath(const std::string& name) {
   return std::string(dir ? dir : "build/bin") + "/" + name;
 }
 
+std::string SourcePath(const std::string& relative) {
+  return std::string(DG_SOURCE_DIR) + "/" + relative;
+}
+
 }  // namespace dg::test

@@ -60,4 +60,7 @@ int RunCommand(const std::string& command, std::string* output);
 /// Path of an executable built by the project (build/bin/<name>), from DG_BIN_DIR.
 std::string BinaryPath(const std::string& name);
 
+/// Path of `relative` in the source tree (scripts/..., configs/...).
+std::string SourcePath(const std::string& relative);
+
 }  // namespace dg::test

@@ -4,9 +4,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "tests/support/test_support.h"
 
@@ -100,6 +103,81 @@ TEST(EvalCli, ShortTrajectoryHasNullKittiMetrics) {
   EXPECT_TRUE(j["t_rel_pct"].is_null());
   EXPECT_TRUE(j["r_rel_deg_per_100m"].is_null());
   EXPECT_LT(j["ate_rmse_m"].get<double>(), 1e-9);
+}
+
+// Writes KITTI poses (12 numbers per line, T_w_c row-major).
+void WriteKitti(const std::string& path, const std::vector<Eigen::Isometry3d>& poses) {
+  std::ofstream out(path);
+  out.precision(12);
+  for (const Eigen::Isometry3d& T : poses) {
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 4; ++c) out << T.matrix()(r, c) << (r == 2 && c == 3 ? "\n" : " ");
+    }
+  }
+}
+
+TEST(ScalePoseErrorsScript, ScalesTheAlignedErrorAndAgreesWithEvalTraj) {
+  // scripts/scale_pose_errors.py (docs/benchmarks.md "What pose accuracy the map needs"): a
+  // curved ground truth, an estimate in another world frame (B) with a known per-pose error.
+  // s = 1 must be the estimate as `eval traj` aligns it (same ATE), s = 0.5 half its position
+  // error (the script's ATE before any re-alignment; eval's own alignment can only lower it) and
+  // s = 0 the ground truth itself.
+  TempDir dir;
+  std::vector<Eigen::Isometry3d> gt, est;
+  Eigen::Isometry3d B = Eigen::Isometry3d::Identity();
+  B.rotate(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()));
+  B.pretranslate(Eigen::Vector3d(5.0, -2.0, 1.0));
+  for (int i = 0; i < 40; ++i) {
+    Eigen::Isometry3d G = Eigen::Isometry3d::Identity();
+    G.rotate(Eigen::AngleAxisd(0.05 * i, Eigen::Vector3d::UnitY()));
+    G.pretranslate(Eigen::Vector3d(2.0 * i, 0.0, 0.1 * i * i));
+    Eigen::Isometry3d error = Eigen::Isometry3d::Identity();
+    error.rotate(Eigen::AngleAxisd(0.01 * std::sin(i / 4.0), Eigen::Vector3d::UnitX()));
+    error.pretranslate(Eigen::Vector3d(0.3 * std::sin(i / 3.0), 0.1 * std::cos(i / 5.0), 0.05));
+    gt.push_back(G);
+    est.push_back(B.inverse() * G * error);
+  }
+  WriteKitti(dir / "gt.txt", gt);
+  WriteKitti(dir / "est.txt", est);
+  std::string out;
+  ASSERT_EQ(RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") +
+                           " --gt " + dir / "gt.txt" + " --est " + dir / "est.txt" +
+                           " --scales 0,0.5,1 --out-dir " + dir / "s",
+                       &out),
+            0)
+      << out;
+  auto script_ate = [&](const std::string& s) {
+    const std::size_t at = out.find("s=" + s + ": ATE ");
+    EXPECT_NE(at, std::string::npos) << out;
+    return at == std::string::npos ? -1.0 : std::stod(out.substr(at + s.size() + 7));
+  };
+  auto eval_ate = [&](const std::string& est_path) {
+    std::string log;
+    EXPECT_EQ(RunCommand(Dualgrid() + " eval traj --no-plots --format kitti --gt " + dir / "gt.txt" +
+                             " --est " + est_path + " --out " + dir / "e",
+                         &log),
+              0)
+        << log;
+    return Json(dir / "e/traj.json")["ate_rmse_m"].get<double>();
+  };
+  const double ate = eval_ate(dir / "est.txt");
+  EXPECT_GT(ate, 0.1);
+  EXPECT_NEAR(script_ate("1"), ate, 1e-4);
+  EXPECT_NEAR(eval_ate(dir / "s/poses_s1.txt"), ate, 1e-6);
+  EXPECT_NEAR(script_ate("0.5"), 0.5 * ate, 1e-4);
+  const double half = eval_ate(dir / "s/poses_s0.5.txt");
+  EXPECT_LE(half, 0.5 * ate + 1e-6);
+  EXPECT_GT(half, 0.4 * ate);
+  EXPECT_LT(eval_ate(dir / "s/poses_s0.txt"), 1e-6);
+
+  // Bad input: one line naming the file, non-zero exit.
+  WriteKitti(dir / "short.txt", {gt.begin(), gt.begin() + 5});
+  EXPECT_NE(RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") +
+                           " --gt " + dir / "gt.txt" + " --est " + dir / "short.txt" +
+                           " --out-dir " + dir / "s2",
+                       &out),
+            0);
+  EXPECT_THAT(out, ::testing::HasSubstr("short.txt: 5 poses"));
 }
 
 }  // namespace
