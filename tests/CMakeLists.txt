@@ -3,8 +3,10 @@ include(GoogleTest)
 
 add_library(dg_test_support STATIC support/test_support.cc)
 target_link_libraries(dg_test_support PUBLIC dg_defaults dg::core GTest::gtest)
-target_compile_definitions(dg_test_support PUBLIC DG_SHARED_DATA_DIR="${DG_SHARED_DATA_DIR}"
-                                                  DG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# PRIVATE: only test_support.cc reads them; absolute paths on every test's command line would
+# make each fresh clone (CI) miss ccache for every test file.
+target_compile_definitions(dg_test_support PRIVATE DG_SHARED_DATA_DIR="${DG_SHARED_DATA_DIR}"
+                                                   DG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # One executable per module keeps relinks small; files are tests/unit/<module>_*_test.cc.
 file(GLOB DG_CORE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/core_*_test.cc)
