@@ -18,6 +18,7 @@
 #include <string>
 
 #include "io/dataset_reader.h"
+#include "io/trajectory_io.h"
 #include "tests/support/test_support.h"
 #include "tests/unit/tracking_loop_test_util.h"
 #include "tracking/loop_detector.h"
@@ -326,6 +327,60 @@ TEST(LoopDetector, OptionsCheckNamesTheKey) {
               LoopDetector d(LoopDetectorOptions(), nullptr, PinholeParams{});
             }).find("vocabulary"),
             std::string::npos);
+}
+
+// The real path of KITTI 00 (../shared/data/kitti-gt-poses, ground truth) driven through the
+// synthetic street: its first revisit, frames 1566.. back over frames 126.. (the car passes the
+// same place 1 440 frames later, 0.9-5 m apart, same heading). Keyframes every second frame:
+// the first pass (120..138), a stretch that revisits nothing (600..618) and the revisit
+// (1566..1584). Every accepted loop must be that revisit, most revisit keyframes must find it,
+// and the verified relative pose must be the true one.
+TEST(LoopDetectorRealPath, KittiZeroZeroRevisitThroughTheStreet) {
+  DG_REQUIRE_DATA(poses, "kitti-gt-poses/00.txt");
+  const Trajectory path = synth::KittiToStreetWorld(ReadTrajectory(poses));
+  ASSERT_EQ(path.size(), 4541u);
+  const looptest::SyntheticStreet street(path, 1);
+  auto vocabulary =
+      std::make_shared<const Vocabulary>(Vocabulary::Load(looptest::DefaultVocabularyPath()));
+  LoopDetectorOptions o;
+  o.temporal_window_keyframes = 30;  // ids are frame indices
+  LoopDetector detector(o, vocabulary, street.Pinhole());
+  constexpr int kRevisitStart = 1566;
+  std::vector<int> frames;
+  for (const int start : {120, 600, kRevisitStart}) {
+    for (int k = 0; k < 10; ++k) frames.push_back(start + 2 * k);
+  }
+  int accepted = 0, found = 0;
+  std::vector<double> t_err, r_err;
+  for (const int i : frames) {
+    const auto loop =
+        detector.Process(KeyframeId(i), street.Keyframe(path[static_cast<std::size_t>(i)].T_w_c,
+                                                        static_cast<std::uint64_t>(i) + 1));
+    if (!loop) continue;
+    ++accepted;
+    const Pose truth = path[static_cast<std::size_t>(loop->match.value())].T_w_c.inverse() *
+                       path[static_cast<std::size_t>(loop->query.value())].T_w_c;
+    const bool revisit = i >= kRevisitStart && truth.translation().norm() < 10.0;
+    EXPECT_TRUE(revisit) << "false loop " << loop->query << " -> " << loop->match << " ("
+                         << truth.translation().norm() << " m apart)";
+    if (!revisit) continue;
+    ++found;
+    t_err.push_back(looptest::TranslationErrorM(loop->T_match_query, truth));
+    r_err.push_back(looptest::RotationErrorDeg(loop->T_match_query, truth));
+  }
+  std::sort(t_err.begin(), t_err.end());
+  std::sort(r_err.begin(), r_err.end());
+  std::printf(
+      "loop detector, KITTI 00 path: %d accepted, %d of 10 revisit keyframes found; "
+      "relative pose error median %.3f m / %.3f deg, max %.3f m\n",
+      accepted, found, t_err.empty() ? -1.0 : t_err[t_err.size() / 2],
+      r_err.empty() ? -1.0 : r_err[r_err.size() / 2], t_err.empty() ? -1.0 : t_err.back());
+  EXPECT_GE(found, 6);
+  ASSERT_FALSE(t_err.empty());
+  EXPECT_LT(t_err[t_err.size() / 2], 0.05);
+  EXPECT_LT(t_err.back(), 0.2);
+  EXPECT_LT(r_err[r_err.size() / 2], 0.1);
+  EXPECT_EQ(detector.stats().accepted, accepted);
 }
 
 }  // namespace
