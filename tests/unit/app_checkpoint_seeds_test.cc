@@ -9,14 +9,13 @@
 #include "app/checkpoint.h"
 #include "core/binary_io.h"
 #include "io/atomic_file.h"
+#include "tests/support/test_support.h"
 
 namespace dg::pipeline {
 namespace {
 
 std::string Seed(const std::string& name) {
-  const std::string here = __FILE__;  // .../tests/unit/app_checkpoint_seeds_test.cc
-  const std::string path =
-      here.substr(0, here.rfind("/tests/unit/")) + "/tests/fuzz/corpus/checkpoint/" + name;
+  const std::string path = test::SourcePath("tests/fuzz/corpus/checkpoint/" + name);
   std::string bytes = ReadFileBytes(path).substr(1);  // the first byte picks the reader
   const std::uint64_t hash = Fnv1a(bytes.data(), bytes.size());
   bytes.append(reinterpret_cast<const char*>(&hash), sizeof(hash));

@@ -29,10 +29,7 @@ nlohmann::json Json(const std::string& path) {
 
 std::string Dualgrid() { return BinaryPath("dualgrid"); }
 
-std::string ConfigPath(const std::string& name) {
-  const std::string here = __FILE__;  // .../tests/unit/app_run_cli_test.cc
-  return here.substr(0, here.rfind("/tests/unit/")) + "/configs/" + name;
-}
+std::string ConfigPath(const std::string& name) { return SourcePath("configs/" + name); }
 
 std::size_t Lines(const std::string& path) {
   std::ifstream in(path);

@@ -16,6 +16,7 @@
 #include "io/synth/renderer.h"
 #include "io/synth/scene.h"
 #include "io/synth/trajectories.h"
+#include "tests/support/test_support.h"
 #include "tracking/features.h"
 #include "tracking/keyframe_features.h"
 #include "tracking/pose_estimation.h"
@@ -84,8 +85,7 @@ inline double RotationErrorDeg(const Pose& estimate, const Pose& truth) {
 
 /// The committed default vocabulary (configs/vocabulary/orb_street.bin), found from this file.
 inline std::string DefaultVocabularyPath() {
-  std::string here = __FILE__;  // .../tests/unit/tracking_loop_test_util.h
-  return here.substr(0, here.rfind("/tests/unit/")) + "/configs/vocabulary/orb_street.bin";
+  return test::SourcePath("configs/vocabulary/orb_street.bin");
 }
 
 }  // namespace dg::tracking::looptest
