@@ -67,7 +67,7 @@ void AddBenchCommand(CLI::App* app, BenchArgs* args) {
       ->capture_default_str();
   integrate
       ->add_option("--integrators", args->integrators,
-                   "Integrators to time, comma list (weighted first)")
+                   "Integrators to time, comma list; the first is the ratios' baseline")
       ->delimiter(',')
       ->capture_default_str();
   integrate->add_option("--set", args->sets,
@@ -191,10 +191,11 @@ int RunIntegrateBench(const BenchArgs& args) {
   }
   // The integrators' options: the mapping config's defaults (those of IntegratorOptions) and
   // each --set.
-  const mapping::IntegratorOptions options = pipeline::IntegratorOptionsFrom(pipeline::MappingConfigFromSets(args.sets));
+  const mapping::IntegratorOptions options =
+      pipeline::IntegratorOptionsFrom(pipeline::MappingConfigFromSets(args.sets));
   nlohmann::json j;
   j["integrator_parameters"] = mapping::DescribeOptions(options);
-  double weighted_revisit = 0.0, weighted_revisit_cpu = 0.0;
+  double baseline_revisit = 0.0, baseline_revisit_cpu = 0.0;  // the first integrator's
   for (const std::string& name : args.integrators) {
     mapping::TsdfGridOptions grid_options;
     grid_options.voxel_size_m = args.voxel_size_m;
@@ -235,15 +236,16 @@ int RunIntegrateBench(const BenchArgs& args) {
       pass_ms[pass] = Percentile(ms, 50);
       pass_cpu_ms[pass] = Percentile(cpu_ms, 50);
     }
-    if (name == "weighted" || weighted_revisit == 0.0) {  // the ratios' baseline
-      weighted_revisit = pass_ms[1];
-      weighted_revisit_cpu = pass_cpu_ms[1];
+    if (&name == &args.integrators.front()) {  // the ratios' baseline
+      baseline_revisit = pass_ms[1];
+      baseline_revisit_cpu = pass_cpu_ms[1];
     }
     std::printf(
         "bench integrate: %-8s 640x480 @ %.3f m: median %.1f ms allocating, %.1f ms "
-        "revisiting (%.2fx weighted); CPU time %.1f / %.1f ms (%.2fx)\n",
-        name.c_str(), args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / weighted_revisit,
-        pass_cpu_ms[0], pass_cpu_ms[1], pass_cpu_ms[1] / weighted_revisit_cpu);
+        "revisiting (%.2fx %s); CPU time %.1f / %.1f ms (%.2fx)\n",
+        name.c_str(), args.voxel_size_m, pass_ms[0], pass_ms[1], pass_ms[1] / baseline_revisit,
+        args.integrators.front().c_str(), pass_cpu_ms[0], pass_cpu_ms[1],
+        pass_cpu_ms[1] / baseline_revisit_cpu);
     j[name] = {{"allocating_median_ms", pass_ms[0]},
                {"revisit_median_ms", pass_ms[1]},
                {"allocating_median_cpu_ms", pass_cpu_ms[0]},

@@ -86,7 +86,7 @@ struct BenchArgs {
   double noise_sigma_m = 0.01;
   std::string out;
   // --- bench integrate ---
-  std::vector<std::string> integrators = {"weighted", "rls", "rfusion"};  ///< weighted first
+  std::vector<std::string> integrators = {"weighted", "rls", "rfusion"};  ///< first = baseline
   std::vector<std::string> sets;  ///< mapping config keys "key=value" (docs/configuration.md)
   // --- bench mapping ---
   int mapping_frames = 20;               ///< frames of the synthetic room orbit

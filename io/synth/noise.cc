@@ -107,7 +107,7 @@ void OutlierRemovalScore::Add(const cv::Mat& before, const cv::Mat& after, const
       } else {
         ++outliers;
         outliers_removed += gone;
-        if (label < 4) {
+        if (label <= kCluster) {
           ++by_label[label];
           removed_by_label[label] += gone;
         }

@@ -59,7 +59,7 @@ cv::Mat InjectOutliers(const OutlierOptions& options, std::mt19937_64* rng, cv::
 struct OutlierRemovalScore {
   std::size_t inliers = 0, inliers_lost = 0, outliers = 0, outliers_removed = 0;
   /// Per OutlierLabel (index kFlyingPixel..kCluster; [kInlier] unused): outliers and removed.
-  std::size_t by_label[4] = {0, 0, 0, 0}, removed_by_label[4] = {0, 0, 0, 0};
+  std::size_t by_label[kCluster + 1] = {}, removed_by_label[kCluster + 1] = {};
   /// before / after: CV_32FC1 depth before and after the filter (removed = non-finite after);
   /// labels: the CV_8UC1 image InjectOutliers returned for `before`.
   void Add(const cv::Mat& before, const cv::Mat& after, const cv::Mat& labels);

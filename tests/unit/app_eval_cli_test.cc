@@ -140,8 +140,8 @@ TEST(ScalePoseErrorsScript, ScalesTheAlignedErrorAndAgreesWithEvalTraj) {
   WriteKitti(dir / "gt.txt", gt);
   WriteKitti(dir / "est.txt", est);
   std::string out;
-  ASSERT_EQ(RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") +
-                           " --gt " + dir / "gt.txt" + " --est " + dir / "est.txt" +
+  ASSERT_EQ(RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") + " --gt " +
+                           dir / "gt.txt" + " --est " + dir / "est.txt" +
                            " --scales 0,0.5,1 --out-dir " + dir / "s",
                        &out),
             0)
@@ -153,8 +153,8 @@ TEST(ScalePoseErrorsScript, ScalesTheAlignedErrorAndAgreesWithEvalTraj) {
   };
   auto eval_ate = [&](const std::string& est_path) {
     std::string log;
-    EXPECT_EQ(RunCommand(Dualgrid() + " eval traj --no-plots --format kitti --gt " + dir / "gt.txt" +
-                             " --est " + est_path + " --out " + dir / "e",
+    EXPECT_EQ(RunCommand(Dualgrid() + " eval traj --no-plots --format kitti --gt " +
+                             dir / "gt.txt" + " --est " + est_path + " --out " + dir / "e",
                          &log),
               0)
         << log;
@@ -172,11 +172,11 @@ TEST(ScalePoseErrorsScript, ScalesTheAlignedErrorAndAgreesWithEvalTraj) {
 
   // Bad input: one line naming the file, non-zero exit.
   WriteKitti(dir / "short.txt", {gt.begin(), gt.begin() + 5});
-  EXPECT_NE(RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") +
-                           " --gt " + dir / "gt.txt" + " --est " + dir / "short.txt" +
-                           " --out-dir " + dir / "s2",
-                       &out),
-            0);
+  EXPECT_NE(
+      RunCommand("/usr/bin/python3 " + SourcePath("scripts/scale_pose_errors.py") + " --gt " +
+                     dir / "gt.txt" + " --est " + dir / "short.txt" + " --out-dir " + dir / "s2",
+                 &out),
+      0);
   EXPECT_THAT(out, ::testing::HasSubstr("short.txt: 5 poses"));
 }
 
