@@ -2,6 +2,10 @@
 
 #include <tbb/enumerable_thread_specific.h>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <algorithm>
 #include <array>
 #include <cassert>
@@ -75,88 +79,152 @@ inline openvdb::Coord KeyToOrigin(std::uint64_t key) {
   return openvdb::Coord(axis(2 * kKeyBits), axis(kKeyBits), axis(0));
 }
 
-inline std::int64_t FastFloor(double x) {
-  const auto i = static_cast<std::int64_t>(x);  // truncates towards zero
-  return i - static_cast<std::int64_t>(x < static_cast<double>(i));
+// floor(x) for |x| < 2^30 (block coordinates; larger values are clamped first, beyond any key).
+constexpr float kFloorLimit = 1073741824.0f;
+inline std::int32_t FloorToInt(float x) {
+  x = std::clamp(x, -kFloorLimit, kFloorLimit);
+  const auto i = static_cast<std::int32_t>(x);  // truncates towards zero
+  return i - static_cast<std::int32_t>(x < static_cast<float>(i));
 }
 
-// Per-thread key list with a direct-mapped cache that drops most repeats (neighbouring pixels
-// cross the same blocks).
+constexpr std::uint64_t kNoKey = ~std::uint64_t{0};
+
+inline std::uint64_t CellKey(std::int64_t bx, std::int64_t by, std::int64_t bz) {
+  std::uint64_t key;
+  return BlockKey(bx, by, bz, &key) ? key : kNoKey;
+}
+
+// Per-thread key list with a direct-mapped cache that drops most repeats, and the blocks of the
+// last walk: neighbouring pixels mostly cross the same blocks in the same order, and a walk that
+// repeats the previous one adds nothing. (Keys are single 64-bit words on purpose: copying the
+// blocks' coordinate triples compiled to 16-byte loads of values just stored 8 bytes at a time,
+// a store-forwarding stall that cost more than the whole walk.)
 struct KeyCollector {
   static constexpr std::size_t kCacheSize = 4096;
+  /// Walks longer than this many blocks are added as they go and not remembered.
+  static constexpr int kMaxRemembered = 16;
   std::vector<std::uint64_t> keys;
   std::array<std::uint64_t, kCacheSize> cache;
-  std::uint64_t last = ~std::uint64_t{0};
-  std::int64_t previous_ends[6] = {0, 0, 0, 0, 0, 0};  // first and last block of the last walk
-  bool has_previous = false;
-  KeyCollector() { cache.fill(~std::uint64_t{0}); }
-  /// True when a walk from block a to block b repeats the previous one (neighbouring pixels).
-  bool Repeats(const std::int64_t* a, const std::int64_t* b) {
-    const bool same = has_previous && a[0] == previous_ends[0] && a[1] == previous_ends[1] &&
-                      a[2] == previous_ends[2] && b[0] == previous_ends[3] &&
-                      b[1] == previous_ends[4] && b[2] == previous_ends[5];
-    std::copy(a, a + 3, previous_ends);
-    std::copy(b, b + 3, previous_ends + 3);
-    has_previous = true;
-    return same;
+  std::uint64_t last = kNoKey;
+  // Two walk buffers: the previous walk and the one being built (swapped, never copied).
+  std::uint64_t walks[2][kMaxRemembered];
+  int previous_count = 0;  // 0: nothing to compare with
+  int previous = 0;        // index of the previous walk in `walks`
+  // Row buffers of BandBlockKeys: the segment ends in block units and their blocks, per axis.
+  std::array<std::vector<float>, 3> end_a, end_b;
+  std::array<std::vector<std::int32_t>, 3> cell_a, cell_b;
+  KeyCollector() { cache.fill(kNoKey); }
+  void ResizeRow(int width) {
+    for (int k = 0; k < 3; ++k) {
+      end_a[k].resize(width);
+      end_b[k].resize(width);
+      cell_a[k].resize(width);
+      cell_b[k].resize(width);
+    }
   }
-  void Add(std::int64_t bx, std::int64_t by, std::int64_t bz) {
-    std::uint64_t key;
-    if (!BlockKey(bx, by, bz, &key) || key == last) return;
+  std::uint64_t* Scratch() { return walks[1 - previous]; }
+  void Add(std::uint64_t key) {
+    if (key == kNoKey || key == last) return;
     last = key;
     const std::size_t slot = (key * 0x9E3779B97F4A7C15ull) >> 52;  // top 12 bits
     if (cache[slot] == key) return;
     cache[slot] = key;
     keys.push_back(key);
   }
+  /// Adds the walk in Scratch()[0 .. count) unless it repeats the previous walk; it becomes the
+  /// previous walk.
+  void AddWalk(int count) {
+    const std::uint64_t* walk = Scratch();
+    if (count == previous_count) {
+      const std::uint64_t* before = walks[previous];
+      int i = 0;
+      while (i < count && walk[i] == before[i]) ++i;
+      if (i == count) return;
+    }
+    for (int i = 0; i < count; ++i) Add(walk[i]);
+    previous = 1 - previous;
+    previous_count = count;
+  }
 };
 
-// 3-D DDA (Amanatides & Woo) from a to b in block units; adds every block the segment crosses.
-void WalkSegment(const Eigen::Vector3d& a, const Eigen::Vector3d& b, KeyCollector* out) {
-  std::int64_t cell[3], last[3];
-  for (int i = 0; i < 3; ++i) {
-    cell[i] = FastFloor(a[i]);
-    last[i] = FastFloor(b[i]);
+// The distance from a to the first face the segment a -> b crosses along axis k (cell = floor(a)).
+inline double FaceDistance(const float* a, const float* b, const std::int32_t* cell, int k) {
+  return b[k] > a[k] ? static_cast<double>(cell[k]) + 1.0 - a[k]
+                     : static_cast<double>(a[k]) - static_cast<double>(cell[k]);
+}
+
+// For a segment whose end blocks are two face crossings apart (|last - cell|_1 = 2): the axis
+// whose face it crosses first. With two axes i < j, t_i < t_j <=> num_i |d_j| < num_j |d_i|; a
+// tie goes to j, as in the walk of WalkSegment.
+inline int FirstCrossingAxis(const float* a, const float* b, const std::int32_t* cell,
+                             const std::int32_t* last) {
+  int i = -1, j = -1;  // the axes whose block changes (j = -1: axis i changes by 2)
+  for (int k = 0; k < 3; ++k) {
+    if (last[k] == cell[k]) continue;
+    (i < 0 ? i : j) = k;
   }
-  // Common cases without a walk: both ends in one block, or in two face-adjacent blocks; a
-  // pixel whose ends repeat its left neighbour's adds nothing new then.
-  const std::int64_t dx = last[0] - cell[0], dy = last[1] - cell[1], dz = last[2] - cell[2];
-  const std::int64_t manhattan = std::abs(dx) + std::abs(dy) + std::abs(dz);
-  if (out->Repeats(cell, last) && manhattan <= 1) return;
-  out->Add(cell[0], cell[1], cell[2]);
-  if (manhattan == 0) return;
-  if (manhattan == 1) {
-    out->Add(last[0], last[1], last[2]);
+  if (j < 0) return i;
+  const double d_i = std::abs(static_cast<double>(b[i]) - a[i]);
+  const double d_j = std::abs(static_cast<double>(b[j]) - a[j]);
+  return FaceDistance(a, b, cell, i) * d_j < FaceDistance(a, b, cell, j) * d_i ? i : j;
+}
+
+// 3-D DDA (Amanatides & Woo) from a to b in block units, cell = floor(a), last = floor(b); adds
+// every block the segment crosses. Division-free: the parameter t_i at which the segment next
+// crosses a face normal to axis i is kept scaled by the product S of the non-zero |b_j - a_j|,
+// so t_i = num_i / |d_i| becomes num_i * S / |d_i| (a product of the other axes' |d_j|) and
+// t = 1 becomes S.
+void WalkSegment(const float* a, const float* b, const std::int32_t* cell0,
+                 const std::int32_t* last, int first_axis, KeyCollector* out) {
+  std::uint64_t* const walk = out->Scratch();
+  std::int64_t cell[3] = {cell0[0], cell0[1], cell0[2]};
+  walk[0] = CellKey(cell[0], cell[1], cell[2]);
+  const std::int64_t manhattan =
+      std::abs(last[0] - cell[0]) + std::abs(last[1] - cell[1]) + std::abs(last[2] - cell[2]);
+  if (manhattan <= 1) {  // both ends in one block, or in two face-adjacent blocks
+    walk[1] = CellKey(last[0], last[1], last[2]);
+    out->AddWalk(1 + static_cast<int>(manhattan));
     return;
   }
-  std::int64_t step[3];
-  double t_max[3], t_delta[3];
-  for (int i = 0; i < 3; ++i) {
-    const double dir = b[i] - a[i];
-    if (dir > 0) {
-      step[i] = 1;
-      t_delta[i] = 1.0 / dir;
-      t_max[i] = (static_cast<double>(cell[i]) + 1.0 - a[i]) * t_delta[i];
-    } else if (dir < 0) {
-      step[i] = -1;
-      t_delta[i] = -1.0 / dir;
-      t_max[i] = (a[i] - static_cast<double>(cell[i])) * t_delta[i];
-    } else {
-      step[i] = 0;
-      t_delta[i] = std::numeric_limits<double>::infinity();
-      t_max[i] = std::numeric_limits<double>::infinity();
-    }
+  if (manhattan == 2) {  // two face crossings (most walks): the first decides the middle block
+    const int first = first_axis;
+    cell[first] += last[first] > cell[first] ? 1 : -1;
+    walk[1] = CellKey(cell[0], cell[1], cell[2]);
+    walk[2] = CellKey(last[0], last[1], last[2]);
+    out->AddWalk(3);
+    return;
   }
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  std::int64_t step[3];
+  double abs_d[3];
+  for (int k = 0; k < 3; ++k) {
+    const double dir = static_cast<double>(b[k]) - a[k];
+    step[k] = dir > 0 ? 1 : (dir < 0 ? -1 : 0);
+    abs_d[k] = step[k] != 0 ? std::abs(dir) : 1.0;
+  }
+  // other[k]: the product of the other axes' non-zero |d_j|; S = other[k] * |d_k|.
+  const double other[3] = {abs_d[1] * abs_d[2], abs_d[0] * abs_d[2], abs_d[0] * abs_d[1]};
+  const double scale = abs_d[0] * abs_d[1] * abs_d[2];
+  double t_max[3];
+  for (int k = 0; k < 3; ++k)
+    t_max[k] = step[k] != 0 ? FaceDistance(a, b, cell0, k) * other[k] : kInf;
+  int count = 1;
   // A segment of length L blocks crosses at most 3 (L + 1) block faces; 1024 is a safety net.
   for (int iter = 0; iter < 1024; ++iter) {
     const int axis =
         t_max[0] < t_max[1] ? (t_max[0] < t_max[2] ? 0 : 2) : (t_max[1] < t_max[2] ? 1 : 2);
-    if (t_max[axis] > 1.0) break;
+    if (t_max[axis] > scale) break;
     cell[axis] += step[axis];
-    t_max[axis] += t_delta[axis];
-    out->Add(cell[0], cell[1], cell[2]);
+    t_max[axis] += other[axis];
+    const std::uint64_t key = CellKey(cell[0], cell[1], cell[2]);
+    if (count < KeyCollector::kMaxRemembered) {
+      walk[count++] = key;
+    } else {  // too long to remember: added as it goes
+      out->Add(key);
+    }
     if (cell[0] == last[0] && cell[1] == last[1] && cell[2] == last[2]) break;
   }
+  out->AddWalk(count);
 }
 
 }  // namespace
@@ -239,28 +307,102 @@ PreparedFrame PrepareFrame(const IntegratorOptions& options, const cv::Mat& dept
 namespace {
 
 // The sorted, unique keys of every block crossed by the truncation band of a valid ray.
+// Per image row, a first pass (which the compiler vectorises) computes every pixel's segment
+// ends and their blocks in float; the second pass walks the segments whose blocks differ from
+// their left neighbour's.
 std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
   const double inv_block = 1.0 / (f.voxel_size_m * kBlockDim);
   // World point in block units: s = (R_w_c p_c + t_w_c) / (8 tau); voxel i spans [i, i+1) tau.
   const Eigen::Matrix3d A = f.T_w_c.linear() * inv_block;
   const Eigen::Vector3d t = f.T_w_c.translation() * inv_block;
-  const double mu = f.truncation_m;
+  const float mu = f.truncation_m;
+  constexpr float kMinNear = 1e-3f;  // m: the band starts no nearer than this
+  const int width = f.width;
 
   tbb::enumerable_thread_specific<KeyCollector> collectors;
   tbb::parallel_for(tbb::blocked_range<int>(0, f.height, 4), [&](const auto& rows) {
     KeyCollector& out = collectors.local();
+    out.ResizeRow(width);
     const Eigen::Vector3d ray_du = A.col(0) / f.fx;  // change of the world ray per pixel in u
     for (int v = rows.begin(); v != rows.end(); ++v) {
       // World ray of pixel (0, v), in block units per metre of depth.
       const Eigen::Vector3d ray_0 = A * Eigen::Vector3d(-f.cx / f.fx, (v - f.cy) / f.fy, 1.0);
-      const float* row = f.depth_m.data() + static_cast<std::size_t>(v) * f.width;
-      for (int u = 0; u < f.width; ++u) {
-        const float z = row[u];
-        if (std::isnan(z)) continue;
-        const Eigen::Vector3d ray = ray_0 + static_cast<double>(u) * ray_du;
-        const double z0 = std::max(z - mu, 1e-3);
-        const double z1 = z + mu;
-        WalkSegment(ray * z0 + t, ray * z1 + t, &out);
+      const float* row = f.depth_m.data() + static_cast<std::size_t>(v) * width;
+      for (int k = 0; k < 3; ++k) {
+        const float r0 = static_cast<float>(ray_0[k]), du = static_cast<float>(ray_du[k]);
+        const float tk = static_cast<float>(t[k]);
+        float* const a = out.end_a[k].data();
+        float* const b = out.end_b[k].data();
+        std::int32_t* const ca = out.cell_a[k].data();
+        std::int32_t* const cb = out.cell_b[k].data();
+        int u = 0;
+#if defined(__SSE2__)
+        // The scalar loop below, four pixels at a time (the same float operations; SSE2 is part
+        // of x86-64).
+        const __m128 v_mu = _mm_set1_ps(mu), v_min = _mm_set1_ps(kMinNear), v_one = _mm_set1_ps(1);
+        const __m128 v_r0 = _mm_set1_ps(r0), v_du = _mm_set1_ps(du), v_t = _mm_set1_ps(tk);
+        const __m128 v_lo = _mm_set1_ps(-kFloorLimit), v_hi = _mm_set1_ps(kFloorLimit);
+        const __m128 v_lane = _mm_set_ps(3, 2, 1, 0);
+        auto floor_to_int = [&](__m128 x) {
+          x = _mm_min_ps(_mm_max_ps(x, v_lo), v_hi);
+          const __m128i i = _mm_cvttps_epi32(x);
+          const __m128 below = _mm_cmplt_ps(x, _mm_cvtepi32_ps(i));  // all ones: subtract 1
+          return _mm_add_epi32(i, _mm_castps_si128(below));
+        };
+        for (; u + 4 <= width; u += 4) {
+          const __m128 depth = _mm_loadu_ps(row + u);
+          const __m128 valid = _mm_cmpord_ps(depth, depth);
+          const __m128 z = _mm_or_ps(_mm_and_ps(valid, depth), _mm_andnot_ps(valid, v_one));
+          const __m128 uf = _mm_add_ps(_mm_set1_ps(static_cast<float>(u)), v_lane);
+          const __m128 ray = _mm_add_ps(v_r0, _mm_mul_ps(uf, v_du));
+          const __m128 a_u =
+              _mm_add_ps(_mm_mul_ps(ray, _mm_max_ps(_mm_sub_ps(z, v_mu), v_min)), v_t);
+          const __m128 b_u = _mm_add_ps(_mm_mul_ps(ray, _mm_add_ps(z, v_mu)), v_t);
+          _mm_storeu_ps(a + u, a_u);
+          _mm_storeu_ps(b + u, b_u);
+          _mm_storeu_si128(reinterpret_cast<__m128i*>(ca + u), floor_to_int(a_u));
+          _mm_storeu_si128(reinterpret_cast<__m128i*>(cb + u), floor_to_int(b_u));
+        }
+#endif
+        for (; u < width; ++u) {
+          const float depth = row[u];
+          const float z = depth == depth ? depth : 1.0f;  // NaN: any finite value, skipped
+          const float ray = r0 + static_cast<float>(u) * du;
+          const float z0 = z - mu;
+          const float a_u = ray * (z0 < kMinNear ? kMinNear : z0) + tk;
+          const float b_u = ray * (z + mu) + tk;
+          a[u] = a_u;
+          b[u] = b_u;
+          ca[u] = FloorToInt(a_u);
+          cb[u] = FloorToInt(b_u);
+        }
+      }
+      bool have_left = false;  // the left neighbour was valid
+      std::int32_t left[6] = {0, 0, 0, 0, 0, 0};
+      int left_first = -1;  // its FirstCrossingAxis when it had two crossings
+      for (int u = 0; u < width; ++u) {
+        if (std::isnan(row[u])) {
+          have_left = false;
+          continue;
+        }
+        const std::int32_t ends[6] = {out.cell_a[0][u], out.cell_a[1][u], out.cell_a[2][u],
+                                      out.cell_b[0][u], out.cell_b[1][u], out.cell_b[2][u]};
+        const bool same_ends = have_left && ends[0] == left[0] && ends[1] == left[1] &&
+                               ends[2] == left[2] && ends[3] == left[3] && ends[4] == left[4] &&
+                               ends[5] == left[5];
+        const std::int32_t manhattan =
+            std::abs(ends[3] - ends[0]) + std::abs(ends[4] - ends[1]) + std::abs(ends[5] - ends[2]);
+        const float a[3] = {out.end_a[0][u], out.end_a[1][u], out.end_a[2][u]};
+        const float b[3] = {out.end_b[0][u], out.end_b[1][u], out.end_b[2][u]};
+        const int first = manhattan == 2 ? FirstCrossingAxis(a, b, ends, ends + 3) : -1;
+        // The same end blocks one block, one face or two faces in the same order apart: the
+        // walk repeats the left neighbour's.
+        if (!(same_ends && (manhattan <= 1 || (manhattan == 2 && first == left_first)))) {
+          WalkSegment(a, b, ends, ends + 3, first, &out);
+        }
+        left_first = first;
+        for (int k = 0; k < 6; ++k) left[k] = ends[k];
+        have_left = true;
       }
     }
   });
