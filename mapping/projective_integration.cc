@@ -113,6 +113,8 @@ struct KeyCollector {
   // Row buffers of BandBlockKeys: the segment ends in block units and their blocks, per axis.
   std::array<std::vector<float>, 3> end_a, end_b;
   std::array<std::vector<std::int32_t>, 3> cell_a, cell_b;
+  std::vector<std::int32_t> first_axis;  // FirstCrossingAxis where the ends are 2 faces apart
+  std::vector<std::uint8_t> repeats;     // 1: the pixel's walk repeats its left neighbour's
   KeyCollector() { cache.fill(kNoKey); }
   void ResizeRow(int width) {
     for (int k = 0; k < 3; ++k) {
@@ -121,6 +123,8 @@ struct KeyCollector {
       cell_a[k].resize(width);
       cell_b[k].resize(width);
     }
+    first_axis.resize(width);
+    repeats.resize(width);
   }
   std::uint64_t* Scratch() { return walks[1 - previous]; }
   void Add(std::uint64_t key) {
@@ -167,6 +171,102 @@ inline int FirstCrossingAxis(const float* a, const float* b, const std::int32_t*
   const double d_i = std::abs(static_cast<double>(b[i]) - a[i]);
   const double d_j = std::abs(static_cast<double>(b[j]) - a[j]);
   return FaceDistance(a, b, cell, i) * d_j < FaceDistance(a, b, cell, j) * d_i ? i : j;
+}
+
+// FirstCrossingAxis of every pixel of the row in `out` (meaningful where the ends are two faces
+// apart): with SSE2 four pixels at a time as argmin_k t_k, t_k = num_k / |d_k| over the axes
+// whose block changes, ties to the larger axis (the same choice up to rounding at ties, where
+// the segment passes within rounding of a block edge).
+void FirstCrossingAxes(int width, KeyCollector* out) {
+  int u = 0;
+#if defined(__SSE2__)
+  const __m128 v_inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
+  const __m128 v_one = _mm_set1_ps(1.0f);
+  const __m128 v_abs = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
+  for (; u + 4 <= width; u += 4) {
+    __m128 t[3];
+    for (int k = 0; k < 3; ++k) {
+      const __m128 a = _mm_loadu_ps(out->end_a[k].data() + u);
+      const __m128 b = _mm_loadu_ps(out->end_b[k].data() + u);
+      const __m128i ca =
+          _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->cell_a[k].data() + u));
+      const __m128i cb =
+          _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->cell_b[k].data() + u));
+      const __m128 same = _mm_castsi128_ps(_mm_cmpeq_epi32(ca, cb));
+      const __m128 up = _mm_cmpgt_ps(b, a);
+      const __m128 caf = _mm_cvtepi32_ps(ca);
+      const __m128 num = _mm_or_ps(_mm_and_ps(up, _mm_sub_ps(_mm_add_ps(caf, v_one), a)),
+                                   _mm_andnot_ps(up, _mm_sub_ps(a, caf)));
+      const __m128 tk = _mm_div_ps(num, _mm_and_ps(_mm_sub_ps(b, a), v_abs));
+      t[k] = _mm_or_ps(_mm_andnot_ps(same, tk), _mm_and_ps(same, v_inf));
+    }
+    const __m128i one = _mm_set1_epi32(1), two = _mm_set1_epi32(2);
+    const __m128 take1 = _mm_cmple_ps(t[1], t[0]);
+    const __m128 best = _mm_min_ps(t[0], t[1]);
+    __m128i first = _mm_and_si128(_mm_castps_si128(take1), one);
+    const __m128i take2 = _mm_castps_si128(_mm_cmple_ps(t[2], best));
+    first = _mm_or_si128(_mm_andnot_si128(take2, first), _mm_and_si128(take2, two));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out->first_axis.data() + u), first);
+  }
+#endif
+  for (; u < width; ++u) {
+    const float a[3] = {out->end_a[0][u], out->end_a[1][u], out->end_a[2][u]};
+    const float b[3] = {out->end_b[0][u], out->end_b[1][u], out->end_b[2][u]};
+    const std::int32_t cell[3] = {out->cell_a[0][u], out->cell_a[1][u], out->cell_a[2][u]};
+    const std::int32_t last[3] = {out->cell_b[0][u], out->cell_b[1][u], out->cell_b[2][u]};
+    const std::int64_t manhattan =
+        std::abs(last[0] - cell[0]) + std::abs(last[1] - cell[1]) + std::abs(last[2] - cell[2]);
+    out->first_axis[u] = manhattan == 2 ? FirstCrossingAxis(a, b, cell, last) : -1;
+  }
+}
+
+// Whether a pixel's walk repeats its left neighbour's, so that it adds nothing: both valid, the
+// same end blocks, and these one block, one face, or two faces crossed in the same order apart.
+void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
+  auto repeats = [&](int u) {
+    if (u == 0 || std::isnan(row[u]) || std::isnan(row[u - 1])) return false;
+    std::int32_t manhattan = 0;
+    for (int k = 0; k < 3; ++k) {
+      if (out->cell_a[k][u] != out->cell_a[k][u - 1] || out->cell_b[k][u] != out->cell_b[k][u - 1])
+        return false;
+      manhattan += std::abs(out->cell_b[k][u] - out->cell_a[k][u]);
+    }
+    return manhattan <= 1 || (manhattan == 2 && out->first_axis[u] == out->first_axis[u - 1]);
+  };
+  int u = 0;
+  for (; u < std::min(width, 4); ++u) out->repeats[u] = repeats(u);
+#if defined(__SSE2__)
+  // The same test four pixels at a time.
+  const __m128i v_two = _mm_set1_epi32(2);
+  for (; u + 4 <= width; u += 4) {
+    const __m128 depth = _mm_loadu_ps(row + u), depth_left = _mm_loadu_ps(row + u - 1);
+    __m128i same = _mm_castps_si128(
+        _mm_and_ps(_mm_cmpord_ps(depth, depth), _mm_cmpord_ps(depth_left, depth_left)));
+    __m128i manhattan = _mm_setzero_si128();
+    for (int k = 0; k < 3; ++k) {
+      auto load = [u](const std::vector<std::int32_t>& v, int offset) {
+        return _mm_loadu_si128(reinterpret_cast<const __m128i*>(v.data() + u + offset));
+      };
+      const __m128i ca = load(out->cell_a[k], 0), cb = load(out->cell_b[k], 0);
+      same = _mm_and_si128(same, _mm_cmpeq_epi32(ca, load(out->cell_a[k], -1)));
+      same = _mm_and_si128(same, _mm_cmpeq_epi32(cb, load(out->cell_b[k], -1)));
+      const __m128i d = _mm_sub_epi32(cb, ca);
+      const __m128i sign = _mm_srai_epi32(d, 31);
+      manhattan = _mm_add_epi32(manhattan, _mm_sub_epi32(_mm_xor_si128(d, sign), sign));
+    }
+    const __m128i first =
+        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->first_axis.data() + u));
+    const __m128i first_left =
+        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->first_axis.data() + u - 1));
+    const __m128i short_walk = _mm_cmpgt_epi32(v_two, manhattan);  // manhattan <= 1
+    const __m128i same_order =
+        _mm_and_si128(_mm_cmpeq_epi32(manhattan, v_two), _mm_cmpeq_epi32(first, first_left));
+    same = _mm_and_si128(same, _mm_or_si128(short_walk, same_order));
+    const int mask = _mm_movemask_ps(_mm_castsi128_ps(same));
+    for (int lane = 0; lane < 4; ++lane) out->repeats[u + lane] = (mask >> lane) & 1;
+  }
+#endif
+  for (; u < width; ++u) out->repeats[u] = repeats(u);
 }
 
 // 3-D DDA (Amanatides & Woo) from a to b in block units, cell = floor(a), last = floor(b); adds
@@ -377,32 +477,15 @@ std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
           cb[u] = FloorToInt(b_u);
         }
       }
-      bool have_left = false;  // the left neighbour was valid
-      std::int32_t left[6] = {0, 0, 0, 0, 0, 0};
-      int left_first = -1;  // its FirstCrossingAxis when it had two crossings
+      FirstCrossingAxes(width, &out);
+      MarkRepeatedWalks(row, width, &out);
       for (int u = 0; u < width; ++u) {
-        if (std::isnan(row[u])) {
-          have_left = false;
-          continue;
-        }
+        if (out.repeats[u] || std::isnan(row[u])) continue;
         const std::int32_t ends[6] = {out.cell_a[0][u], out.cell_a[1][u], out.cell_a[2][u],
                                       out.cell_b[0][u], out.cell_b[1][u], out.cell_b[2][u]};
-        const bool same_ends = have_left && ends[0] == left[0] && ends[1] == left[1] &&
-                               ends[2] == left[2] && ends[3] == left[3] && ends[4] == left[4] &&
-                               ends[5] == left[5];
-        const std::int32_t manhattan =
-            std::abs(ends[3] - ends[0]) + std::abs(ends[4] - ends[1]) + std::abs(ends[5] - ends[2]);
         const float a[3] = {out.end_a[0][u], out.end_a[1][u], out.end_a[2][u]};
         const float b[3] = {out.end_b[0][u], out.end_b[1][u], out.end_b[2][u]};
-        const int first = manhattan == 2 ? FirstCrossingAxis(a, b, ends, ends + 3) : -1;
-        // The same end blocks one block, one face or two faces in the same order apart: the
-        // walk repeats the left neighbour's.
-        if (!(same_ends && (manhattan <= 1 || (manhattan == 2 && first == left_first)))) {
-          WalkSegment(a, b, ends, ends + 3, first, &out);
-        }
-        left_first = first;
-        for (int k = 0; k < 6; ++k) left[k] = ends[k];
-        have_left = true;
+        WalkSegment(a, b, ends, ends + 3, out.first_axis[u], &out);
       }
     }
   });
