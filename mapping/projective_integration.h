@@ -9,6 +9,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -100,6 +104,15 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
     const Eigen::Vector3f step_y = (R_c_w.col(1) * tau).cast<float>();
     const Eigen::Vector3f step_z = (R_c_w.col(2) * tau).cast<float>();
     const Update fuse = update;  // a copy of the (small) rule and its parameters
+#if defined(__SSE2__)
+    const __m128 v_lane = _mm_set_ps(3, 2, 1, 0), v_half = _mm_set1_ps(0.5f);
+    const __m128 v_step_zx = _mm_set1_ps(step_z.x()), v_step_zy = _mm_set1_ps(step_z.y());
+    const __m128 v_step_zz = _mm_set1_ps(step_z.z()), v_near = _mm_set1_ps(1e-6f);
+    const __m128 v_fx = _mm_set1_ps(fx), v_fy = _mm_set1_ps(fy);
+    const __m128 v_cx = _mm_set1_ps(cx), v_cy = _mm_set1_ps(cy);
+    const __m128 v_low = _mm_set1_ps(-0.5f), v_u_max = _mm_set1_ps(u_max);
+    const __m128 v_v_max = _mm_set1_ps(v_max);
+#endif
     for (std::size_t b = range.begin(); b != range.end(); ++b) {
       const BlockRefs& block = blocks[b];
       fuse.BeginBlock(b);
@@ -117,20 +130,13 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
               p0_c + static_cast<float>(x) * step_x + static_cast<float>(y) * step_y;
           const int row_offset = (x << (2 * kBlockLog2Dim)) | (y << kBlockLog2Dim);
           std::uint8_t updated = 0;  // bit z: voxel row_offset + z was updated
-          for (int z = 0; z < kBlockDim; ++z) {
-            const Eigen::Vector3f p = row + static_cast<float>(z) * step_z;
-            if (!(p.z() > 1e-6f)) continue;
-            const float inv_z = 1.0f / p.z();
-            const float u = fx * p.x() * inv_z + cx;
-            const float v = fy * p.y() * inv_z + cy;
-            if (!(u >= -0.5f && u < u_max && v >= -0.5f && v < v_max)) continue;
-            const int ui = static_cast<int>(u + 0.5f);
-            const int vi = static_cast<int>(v + 0.5f);
+          // Voxel z of the row, in front of the camera at depth p_z, seen at pixel (ui, vi).
+          auto visit = [&](int z, float p_z, int ui, int vi) {
             const int pixel = vi * width + ui;
-            const float d = depth[pixel] - p.z();  // NaN depth fails the next test
-            if (!(d >= -mu)) continue;
+            const float d = depth[pixel] - p_z;  // NaN depth fails the next test
+            if (!(d >= -mu)) return;
             const float w = weights ? weights[pixel] : constant_weight;
-            if (!(w > 0.0f)) continue;
+            if (!(w > 0.0f)) return;
             const float measurement =
                 logistic ? std::tanh(half_k * d) : std::clamp(d * inv_mu, -1.0f, 1.0f);
             const int n = row_offset | z;
@@ -147,7 +153,47 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
               C[n] = PackColor(blend((old >> 16) & 0xFF, bgr[2]), blend((old >> 8) & 0xFF, bgr[1]),
                                blend(old & 0xFF, bgr[0]));
             }
+          };
+#if defined(__SSE2__)
+          // The projection of four voxels at a time: the float operations of the scalar loop
+          // below (no FMA in the x86-64 baseline, so the same results bit for bit).
+          for (int half = 0; half < kBlockDim; half += 4) {
+            const __m128 zf = _mm_add_ps(_mm_set1_ps(static_cast<float>(half)), v_lane);
+            const __m128 px = _mm_add_ps(_mm_set1_ps(row.x()), _mm_mul_ps(zf, v_step_zx));
+            const __m128 py = _mm_add_ps(_mm_set1_ps(row.y()), _mm_mul_ps(zf, v_step_zy));
+            const __m128 pz = _mm_add_ps(_mm_set1_ps(row.z()), _mm_mul_ps(zf, v_step_zz));
+            const __m128 inv_z = _mm_div_ps(_mm_set1_ps(1.0f), pz);
+            const __m128 u = _mm_add_ps(_mm_mul_ps(_mm_mul_ps(v_fx, px), inv_z), v_cx);
+            const __m128 v = _mm_add_ps(_mm_mul_ps(_mm_mul_ps(v_fy, py), inv_z), v_cy);
+            const __m128 inside =
+                _mm_and_ps(_mm_and_ps(_mm_cmpgt_ps(pz, v_near),
+                                      _mm_and_ps(_mm_cmpge_ps(u, v_low), _mm_cmplt_ps(u, v_u_max))),
+                           _mm_and_ps(_mm_cmpge_ps(v, v_low), _mm_cmplt_ps(v, v_v_max)));
+            int mask = _mm_movemask_ps(inside);
+            if (mask == 0) continue;
+            alignas(16) float pz_lane[4];
+            alignas(16) std::int32_t ui_lane[4], vi_lane[4];
+            _mm_store_ps(pz_lane, pz);
+            _mm_store_si128(reinterpret_cast<__m128i*>(ui_lane),
+                            _mm_cvttps_epi32(_mm_add_ps(u, v_half)));
+            _mm_store_si128(reinterpret_cast<__m128i*>(vi_lane),
+                            _mm_cvttps_epi32(_mm_add_ps(v, v_half)));
+            for (; mask != 0; mask &= mask - 1) {
+              const int lane = __builtin_ctz(static_cast<unsigned>(mask));
+              visit(half + lane, pz_lane[lane], ui_lane[lane], vi_lane[lane]);
+            }
           }
+#else
+          for (int z = 0; z < kBlockDim; ++z) {
+            const Eigen::Vector3f p = row + static_cast<float>(z) * step_z;
+            if (!(p.z() > 1e-6f)) continue;
+            const float inv_z = 1.0f / p.z();
+            const float u = fx * p.x() * inv_z + cx;
+            const float v = fy * p.y() * inv_z + cy;
+            if (!(u >= -0.5f && u < u_max && v >= -0.5f && v < v_max)) continue;
+            visit(z, p.z(), static_cast<int>(u + 0.5f), static_cast<int>(v + 0.5f));
+          }
+#endif
           if (updated) {
             // One z-row of 8 voxels is one byte of the 512-bit value masks (little endian).
             const auto byte = static_cast<openvdb::Index>(row_offset >> kBlockLog2Dim);
