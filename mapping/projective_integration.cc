@@ -113,8 +113,8 @@ struct KeyCollector {
   // Row buffers of BandBlockKeys: the segment ends in block units and their blocks, per axis.
   std::array<std::vector<float>, 3> end_a, end_b;
   std::array<std::vector<std::int32_t>, 3> cell_a, cell_b;
-  std::vector<std::int32_t> first_axis;  // FirstCrossingAxis where the ends are 2 faces apart
-  std::vector<std::uint8_t> repeats;     // 1: the pixel's walk repeats its left neighbour's
+  std::vector<std::int32_t> crossing_order;  // CrossingOrder of each pixel's segment
+  std::vector<std::uint8_t> repeats;         // 1: the pixel's walk repeats its left neighbour's
   KeyCollector() { cache.fill(kNoKey); }
   void ResizeRow(int width) {
     for (int k = 0; k < 3; ++k) {
@@ -123,7 +123,7 @@ struct KeyCollector {
       cell_a[k].resize(width);
       cell_b[k].resize(width);
     }
-    first_axis.resize(width);
+    crossing_order.resize(width);
     repeats.resize(width);
   }
   std::uint64_t* Scratch() { return walks[1 - previous]; }
@@ -157,32 +157,35 @@ inline double FaceDistance(const float* a, const float* b, const std::int32_t* c
                      : static_cast<double>(a[k]) - static_cast<double>(cell[k]);
 }
 
-// For a segment whose end blocks are two face crossings apart (|last - cell|_1 = 2): the axis
-// whose face it crosses first. With two axes i < j, t_i < t_j <=> num_i |d_j| < num_j |d_i|; a
-// tie goes to j, as in the walk of WalkSegment.
-inline int FirstCrossingAxis(const float* a, const float* b, const std::int32_t* cell,
-                             const std::int32_t* last) {
-  int i = -1, j = -1;  // the axes whose block changes (j = -1: axis i changes by 2)
-  for (int k = 0; k < 3; ++k) {
-    if (last[k] == cell[k]) continue;
-    (i < 0 ? i : j) = k;
-  }
-  if (j < 0) return i;
-  const double d_i = std::abs(static_cast<double>(b[i]) - a[i]);
-  const double d_j = std::abs(static_cast<double>(b[j]) - a[j]);
-  return FaceDistance(a, b, cell, i) * d_j < FaceDistance(a, b, cell, j) * d_i ? i : j;
+// The parameter t in [0, 1] at which the segment a -> b first crosses a face normal to the axis
+// (ends in blocks ca and cb along it); +inf when its block does not change along the axis.
+inline float CrossingParameter(float a, float b, std::int32_t ca, std::int32_t cb) {
+  if (ca == cb) return std::numeric_limits<float>::infinity();
+  const float caf = static_cast<float>(ca);
+  return (b > a ? (caf + 1.0f) - a : a - caf) / std::abs(b - a);
 }
 
-// FirstCrossingAxis of every pixel of the row in `out` (meaningful where the ends are two faces
-// apart): with SSE2 four pixels at a time as argmin_k t_k, t_k = num_k / |d_k| over the axes
-// whose block changes, ties to the larger axis (the same choice up to rounding at ties, where
-// the segment passes within rounding of a block edge).
-void FirstCrossingAxes(int width, KeyCollector* out) {
+// The order in which a segment crosses its first faces, from the axes' CrossingParameter:
+// first + 4 * second, first = argmin t (a tie goes to the larger axis, as in WalkSegment's
+// DDA), second = the argmin of the other two. It fixes the walk of a segment whose end blocks
+// are two faces apart, or three faces on three different axes.
+inline std::int32_t CrossingOrder(float t0, float t1, float t2) {
+  const bool lt01 = t0 < t1, lt02 = t0 < t2, lt12 = t1 < t2;
+  const int first = (lt01 && lt02) ? 0 : ((!lt01 && lt12) ? 1 : 2);
+  const int last = (!lt01 && !lt02) ? 0 : ((lt01 && !lt12) ? 1 : 2);
+  return 12 - 3 * first - 4 * last;  // = first + 4 (3 - first - last)
+}
+
+// CrossingOrder of every pixel of the row in `out`; with SSE2 four pixels at a time (the same
+// float operations).
+void CrossingOrders(int width, KeyCollector* out) {
   int u = 0;
 #if defined(__SSE2__)
   const __m128 v_inf = _mm_set1_ps(std::numeric_limits<float>::infinity());
   const __m128 v_one = _mm_set1_ps(1.0f);
   const __m128 v_abs = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
+  const __m128i v_int1 = _mm_set1_epi32(1), v_int2 = _mm_set1_epi32(2),
+                v_int12 = _mm_set1_epi32(12);
   for (; u + 4 <= width; u += 4) {
     __m128 t[3];
     for (int k = 0; k < 3; ++k) {
@@ -200,38 +203,48 @@ void FirstCrossingAxes(int width, KeyCollector* out) {
       const __m128 tk = _mm_div_ps(num, _mm_and_ps(_mm_sub_ps(b, a), v_abs));
       t[k] = _mm_or_ps(_mm_andnot_ps(same, tk), _mm_and_ps(same, v_inf));
     }
-    const __m128i one = _mm_set1_epi32(1), two = _mm_set1_epi32(2);
-    const __m128 take1 = _mm_cmple_ps(t[1], t[0]);
-    const __m128 best = _mm_min_ps(t[0], t[1]);
-    __m128i first = _mm_and_si128(_mm_castps_si128(take1), one);
-    const __m128i take2 = _mm_castps_si128(_mm_cmple_ps(t[2], best));
-    first = _mm_or_si128(_mm_andnot_si128(take2, first), _mm_and_si128(take2, two));
-    _mm_storeu_si128(reinterpret_cast<__m128i*>(out->first_axis.data() + u), first);
+    const __m128i lt01 = _mm_castps_si128(_mm_cmplt_ps(t[0], t[1]));
+    const __m128i lt02 = _mm_castps_si128(_mm_cmplt_ps(t[0], t[2]));
+    const __m128i lt12 = _mm_castps_si128(_mm_cmplt_ps(t[1], t[2]));
+    // first: 0 where lt01 & lt02, 1 where !lt01 & lt12, else 2; last likewise.
+    const __m128i first0 = _mm_and_si128(lt01, lt02), first1 = _mm_andnot_si128(lt01, lt12);
+    const __m128i first = _mm_or_si128(_mm_and_si128(first1, v_int1),
+                                       _mm_andnot_si128(_mm_or_si128(first0, first1), v_int2));
+    const __m128i last0 = _mm_andnot_si128(_mm_or_si128(lt01, lt02), _mm_set1_epi32(-1));
+    const __m128i last1 = _mm_andnot_si128(lt12, lt01);
+    const __m128i last = _mm_or_si128(_mm_and_si128(last1, v_int1),
+                                      _mm_andnot_si128(_mm_or_si128(last0, last1), v_int2));
+    const __m128i order =
+        _mm_sub_epi32(_mm_sub_epi32(v_int12, _mm_add_epi32(_mm_slli_epi32(first, 1), first)),
+                      _mm_slli_epi32(last, 2));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(out->crossing_order.data() + u), order);
   }
 #endif
   for (; u < width; ++u) {
-    const float a[3] = {out->end_a[0][u], out->end_a[1][u], out->end_a[2][u]};
-    const float b[3] = {out->end_b[0][u], out->end_b[1][u], out->end_b[2][u]};
-    const std::int32_t cell[3] = {out->cell_a[0][u], out->cell_a[1][u], out->cell_a[2][u]};
-    const std::int32_t last[3] = {out->cell_b[0][u], out->cell_b[1][u], out->cell_b[2][u]};
-    const std::int64_t manhattan =
-        std::abs(last[0] - cell[0]) + std::abs(last[1] - cell[1]) + std::abs(last[2] - cell[2]);
-    out->first_axis[u] = manhattan == 2 ? FirstCrossingAxis(a, b, cell, last) : -1;
+    float t[3];
+    for (int k = 0; k < 3; ++k) {
+      t[k] = CrossingParameter(out->end_a[k][u], out->end_b[k][u], out->cell_a[k][u],
+                               out->cell_b[k][u]);
+    }
+    out->crossing_order[u] = CrossingOrder(t[0], t[1], t[2]);
   }
 }
 
 // Whether a pixel's walk repeats its left neighbour's, so that it adds nothing: both valid, the
-// same end blocks, and these one block, one face, or two faces crossed in the same order apart.
+// same end blocks, and these one block, one face, two faces, or three faces on three axes apart,
+// crossed in the same order.
 void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
   auto repeats = [&](int u) {
     if (u == 0 || std::isnan(row[u]) || std::isnan(row[u - 1])) return false;
-    std::int32_t manhattan = 0;
+    std::int32_t manhattan = 0, changed = 0;
     for (int k = 0; k < 3; ++k) {
       if (out->cell_a[k][u] != out->cell_a[k][u - 1] || out->cell_b[k][u] != out->cell_b[k][u - 1])
         return false;
       manhattan += std::abs(out->cell_b[k][u] - out->cell_a[k][u]);
+      changed += out->cell_b[k][u] != out->cell_a[k][u];
     }
-    return manhattan <= 1 || (manhattan == 2 && out->first_axis[u] == out->first_axis[u - 1]);
+    return manhattan <= 1 || ((manhattan == 2 || (manhattan == 3 && changed == 3)) &&
+                              out->crossing_order[u] == out->crossing_order[u - 1]);
   };
   int u = 0;
   for (; u < std::min(width, 4); ++u) out->repeats[u] = repeats(u);
@@ -242,7 +255,7 @@ void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
     const __m128 depth = _mm_loadu_ps(row + u), depth_left = _mm_loadu_ps(row + u - 1);
     __m128i same = _mm_castps_si128(
         _mm_and_ps(_mm_cmpord_ps(depth, depth), _mm_cmpord_ps(depth_left, depth_left)));
-    __m128i manhattan = _mm_setzero_si128();
+    __m128i manhattan = _mm_setzero_si128(), unchanged = _mm_setzero_si128();
     for (int k = 0; k < 3; ++k) {
       auto load = [u](const std::vector<std::int32_t>& v, int offset) {
         return _mm_loadu_si128(reinterpret_cast<const __m128i*>(v.data() + u + offset));
@@ -250,17 +263,21 @@ void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
       const __m128i ca = load(out->cell_a[k], 0), cb = load(out->cell_b[k], 0);
       same = _mm_and_si128(same, _mm_cmpeq_epi32(ca, load(out->cell_a[k], -1)));
       same = _mm_and_si128(same, _mm_cmpeq_epi32(cb, load(out->cell_b[k], -1)));
+      unchanged = _mm_or_si128(unchanged, _mm_cmpeq_epi32(ca, cb));
       const __m128i d = _mm_sub_epi32(cb, ca);
       const __m128i sign = _mm_srai_epi32(d, 31);
       manhattan = _mm_add_epi32(manhattan, _mm_sub_epi32(_mm_xor_si128(d, sign), sign));
     }
     const __m128i first =
-        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->first_axis.data() + u));
+        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->crossing_order.data() + u));
     const __m128i first_left =
-        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->first_axis.data() + u - 1));
+        _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->crossing_order.data() + u - 1));
     const __m128i short_walk = _mm_cmpgt_epi32(v_two, manhattan);  // manhattan <= 1
-    const __m128i same_order =
-        _mm_and_si128(_mm_cmpeq_epi32(manhattan, v_two), _mm_cmpeq_epi32(first, first_left));
+    // Two crossings, or three on three axes: the crossing order fixes the walk.
+    const __m128i ordered =
+        _mm_or_si128(_mm_cmpeq_epi32(manhattan, v_two),
+                     _mm_andnot_si128(unchanged, _mm_cmpeq_epi32(manhattan, _mm_set1_epi32(3))));
+    const __m128i same_order = _mm_and_si128(ordered, _mm_cmpeq_epi32(first, first_left));
     same = _mm_and_si128(same, _mm_or_si128(short_walk, same_order));
     const int mask = _mm_movemask_ps(_mm_castsi128_ps(same));
     for (int lane = 0; lane < 4; ++lane) out->repeats[u + lane] = (mask >> lane) & 1;
@@ -275,7 +292,7 @@ void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
 // so t_i = num_i / |d_i| becomes num_i * S / |d_i| (a product of the other axes' |d_j|) and
 // t = 1 becomes S.
 void WalkSegment(const float* a, const float* b, const std::int32_t* cell0,
-                 const std::int32_t* last, int first_axis, KeyCollector* out) {
+                 const std::int32_t* last, int crossing_order, KeyCollector* out) {
   std::uint64_t* const walk = out->Scratch();
   std::int64_t cell[3] = {cell0[0], cell0[1], cell0[2]};
   walk[0] = CellKey(cell[0], cell[1], cell[2]);
@@ -286,12 +303,17 @@ void WalkSegment(const float* a, const float* b, const std::int32_t* cell0,
     out->AddWalk(1 + static_cast<int>(manhattan));
     return;
   }
-  if (manhattan == 2) {  // two face crossings (most walks): the first decides the middle block
-    const int first = first_axis;
-    cell[first] += last[first] > cell[first] ? 1 : -1;
-    walk[1] = CellKey(cell[0], cell[1], cell[2]);
-    walk[2] = CellKey(last[0], last[1], last[2]);
-    out->AddWalk(3);
+  const bool three_axes =
+      manhattan == 3 && cell[0] != last[0] && cell[1] != last[1] && cell[2] != last[2];
+  if (manhattan == 2 || three_axes) {  // most walks: the crossing order decides the middle blocks
+    int count = 1;
+    for (const int axis : {crossing_order & 3, crossing_order >> 2}) {
+      cell[axis] += last[axis] > cell[axis] ? 1 : -1;
+      walk[count++] = CellKey(cell[0], cell[1], cell[2]);
+      if (count == manhattan) break;
+    }
+    walk[count++] = CellKey(last[0], last[1], last[2]);
+    out->AddWalk(count);
     return;
   }
   constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -477,7 +499,7 @@ std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
           cb[u] = FloorToInt(b_u);
         }
       }
-      FirstCrossingAxes(width, &out);
+      CrossingOrders(width, &out);
       MarkRepeatedWalks(row, width, &out);
       for (int u = 0; u < width; ++u) {
         if (out.repeats[u] || std::isnan(row[u])) continue;
@@ -485,7 +507,7 @@ std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
                                       out.cell_b[0][u], out.cell_b[1][u], out.cell_b[2][u]};
         const float a[3] = {out.end_a[0][u], out.end_a[1][u], out.end_a[2][u]};
         const float b[3] = {out.end_b[0][u], out.end_b[1][u], out.end_b[2][u]};
-        WalkSegment(a, b, ends, ends + 3, out.first_axis[u], &out);
+        WalkSegment(a, b, ends, ends + 3, out.crossing_order[u], &out);
       }
     }
   });
