@@ -17,7 +17,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <opencv2/core/mat.hpp>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "mapping/integrator.h"
@@ -70,6 +73,17 @@ std::vector<BlockRefs> FindBlocks(const PreparedFrame& frame, TsdfGrid* grid);
 /// Sets the grid metadata "integrator" and "integrator_parameters".
 void StampMetadata(const std::string& name, const IntegratorOptions& options, TsdfGrid* grid);
 
+#if defined(__SSE2__)
+/// True when a rule runs four voxels at a time: it declares `static constexpr bool kFourWide =
+/// true` and has `Apply4` (see PlainUpdate).
+template <typename T, typename = void>
+struct FourWideRule : std::false_type {};
+template <typename T>
+struct FourWideRule<T, std::void_t<decltype(T::kFourWide)>> : std::bool_constant<T::kFourWide> {};
+template <typename T>
+inline constexpr bool kFourWide = FourWideRule<T>::value;
+#endif
+
 /// Runs `update(y, w, &D, &W) -> gain K` on every voxel of `blocks` that the frame observes
 /// (ALGORITHMS.md §2: centre -> camera -> nearest pixel, d = Z - p_c.z, skip d < -mu). Colour,
 /// when fused, follows the same gain on every updated voxel: c <- c + K (c_new - c), so it is
@@ -112,6 +126,9 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
     const __m128 v_cx = _mm_set1_ps(cx), v_cy = _mm_set1_ps(cy);
     const __m128 v_low = _mm_set1_ps(-0.5f), v_u_max = _mm_set1_ps(u_max);
     const __m128 v_v_max = _mm_set1_ps(v_max);
+    const __m128 v_minus_mu = _mm_set1_ps(-mu), v_inv_mu = _mm_set1_ps(inv_mu);
+    const __m128 v_minus_one = _mm_set1_ps(-1.0f), v_plus_one = _mm_set1_ps(1.0f);
+    const bool four_wide = !logistic && color == nullptr;
 #endif
     for (std::size_t b = range.begin(); b != range.end(); ++b) {
       const BlockRefs& block = blocks[b];
@@ -178,6 +195,27 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
                             _mm_cvttps_epi32(_mm_add_ps(u, v_half)));
             _mm_store_si128(reinterpret_cast<__m128i*>(vi_lane),
                             _mm_cvttps_epi32(_mm_add_ps(v, v_half)));
+            if constexpr (kFourWide<Update>) {
+              if (four_wide) {  // the rule on four voxels at once (linear truncation, no colour)
+                alignas(16) float depth_lane[4], w_lane[4];
+                for (int lane = 0; lane < 4; ++lane) {
+                  const bool in = (mask >> lane) & 1;
+                  const int pixel = in ? vi_lane[lane] * width + ui_lane[lane] : 0;
+                  depth_lane[lane] = in ? depth[pixel] : std::numeric_limits<float>::quiet_NaN();
+                  w_lane[lane] = weights ? (in ? weights[pixel] : 0.0f) : constant_weight;
+                }
+                const __m128 w = _mm_load_ps(w_lane);
+                const __m128 d = _mm_sub_ps(_mm_load_ps(depth_lane), pz);
+                const __m128 ok =
+                    _mm_and_ps(_mm_cmpge_ps(d, v_minus_mu), _mm_cmpgt_ps(w, _mm_setzero_ps()));
+                const __m128 y =
+                    _mm_min_ps(_mm_max_ps(_mm_mul_ps(d, v_inv_mu), v_minus_one), v_plus_one);
+                const int n = row_offset | half;
+                fuse.Apply4(y, w, ok, &D[n], &W[n]);
+                updated |= static_cast<std::uint8_t>(_mm_movemask_ps(ok) << half);
+                continue;
+              }
+            }
             for (; mask != 0; mask &= mask - 1) {
               const int lane = __builtin_ctz(static_cast<unsigned>(mask));
               visit(half + lane, pz_lane[lane], ui_lane[lane], vi_lane[lane]);
@@ -208,10 +246,19 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
   });
 }
 
-/// A plain rule `update(y, w, &D, &W) -> gain` for UpdateBlocksIndexed.
+/// A plain rule `update(y, w, &D, &W) -> gain` for UpdateBlocksIndexed. A rule with kFourWide
+/// and `Apply4(y, w, ok, D, W)` (SSE2: four consecutive voxels of a z-row, updated where `ok`,
+/// with the float operations of its scalar form) runs four voxels at a time when the frame has
+/// linear truncation and no colour.
 template <typename Update>
 struct PlainUpdate {
   Update update;
+#if defined(__SSE2__)
+  static constexpr bool kFourWide = FourWideRule<Update>::value;
+  void Apply4(__m128 y, __m128 w, __m128 ok, float* D, float* W) const {
+    if constexpr (kFourWide) update.Apply4(y, w, ok, D, W);
+  }
+#endif
   void BeginBlock(std::size_t /*b*/) const {}
   float operator()(std::size_t /*b*/, int /*n*/, float y, float w, float* D, float* W) const {
     return update(y, w, D, W);

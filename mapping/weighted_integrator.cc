@@ -9,6 +9,36 @@
 
 namespace dg::mapping {
 
+namespace {
+
+// ALGORITHMS.md §3: D <- (W D + w D^) / (W + w), W <- min(W + w, W_max).
+struct WeightedRule {
+  float max_weight;
+  float operator()(float y, float w, float* D, float* W) const {
+    const float sum = *W + w;
+    const float inv_sum = 1.0f / sum;
+    *D = (*W * *D + w * y) * inv_sum;
+    *W = std::min(sum, max_weight);
+    return w * inv_sum;  // the gain w / (W + w), for colour
+  }
+#if defined(__SSE2__)
+  static constexpr bool kFourWide = true;
+  // The same operations on four consecutive voxels, kept where `ok`.
+  void Apply4(__m128 y, __m128 w, __m128 ok, float* D, float* W) const {
+    const __m128 d_old = _mm_loadu_ps(D), w_old = _mm_loadu_ps(W);
+    const __m128 sum = _mm_add_ps(w_old, w);
+    const __m128 inv_sum = _mm_div_ps(_mm_set1_ps(1.0f), sum);
+    const __m128 d_new =
+        _mm_mul_ps(_mm_add_ps(_mm_mul_ps(w_old, d_old), _mm_mul_ps(w, y)), inv_sum);
+    const __m128 w_new = _mm_min_ps(sum, _mm_set1_ps(max_weight));
+    _mm_storeu_ps(D, _mm_or_ps(_mm_and_ps(ok, d_new), _mm_andnot_ps(ok, d_old)));
+    _mm_storeu_ps(W, _mm_or_ps(_mm_and_ps(ok, w_new), _mm_andnot_ps(ok, w_old)));
+  }
+#endif
+};
+
+}  // namespace
+
 WeightedIntegrator::WeightedIntegrator(const IntegratorOptions& options) : Integrator(options) {}
 
 void WeightedIntegrator::Integrate(const cv::Mat& depth_m, const Camera& camera, const Pose& T_w_c,
@@ -18,15 +48,7 @@ void WeightedIntegrator::Integrate(const cv::Mat& depth_m, const Camera& camera,
   const internal::PreparedFrame frame =
       internal::PrepareFrame(options_, depth_m, camera, T_w_c, color, *grid, pose_uncertainty);
   const std::vector<internal::BlockRefs> blocks = internal::AllocateBlocks(frame, grid);
-  const float max_weight = static_cast<float>(options_.max_weight);
-  // ALGORITHMS.md §3: D <- (W D + w D^) / (W + w), W <- min(W + w, W_max).
-  internal::UpdateBlocks(frame, blocks, [max_weight](float y, float w, float* D, float* W) {
-    const float sum = *W + w;
-    const float inv_sum = 1.0f / sum;
-    *D = (*W * *D + w * y) * inv_sum;
-    *W = std::min(sum, max_weight);
-    return w * inv_sum;  // the gain w / (W + w), for colour
-  });
+  internal::UpdateBlocks(frame, blocks, WeightedRule{static_cast<float>(options_.max_weight)});
   internal::StampMetadata(Name(), options_, grid);
 }
 
