@@ -74,13 +74,12 @@ std::vector<BlockRefs> FindBlocks(const PreparedFrame& frame, TsdfGrid* grid);
 void StampMetadata(const std::string& name, const IntegratorOptions& options, TsdfGrid* grid);
 
 #if defined(__SSE2__)
-/// True when a rule runs four voxels at a time: it declares `using FourWide = std::true_type;`
-/// and has `Apply4` (see PlainUpdate; an indexed rule's Apply4 takes `b, n` first, n the
-/// first of the four voxels).
+/// True when a rule runs four voxels at a time: it declares `static constexpr bool kFourWide =
+/// true` and has `Apply4` (see PlainUpdate).
 template <typename T, typename = void>
 struct FourWideRule : std::false_type {};
 template <typename T>
-struct FourWideRule<T, std::void_t<typename T::FourWide>> : T::FourWide {};
+struct FourWideRule<T, std::void_t<decltype(T::kFourWide)>> : std::bool_constant<T::kFourWide> {};
 template <typename T>
 inline constexpr bool kFourWide = FourWideRule<T>::value;
 #endif
@@ -212,7 +211,7 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
                 const __m128 y =
                     _mm_min_ps(_mm_max_ps(_mm_mul_ps(d, v_inv_mu), v_minus_one), v_plus_one);
                 const int n = row_offset | half;
-                fuse.Apply4(b, n, y, w, ok, &D[n], &W[n]);
+                fuse.Apply4(y, w, ok, &D[n], &W[n]);
                 updated |= static_cast<std::uint8_t>(_mm_movemask_ps(ok) << half);
                 continue;
               }
@@ -247,7 +246,7 @@ void UpdateBlocksIndexed(const PreparedFrame& f, const std::vector<BlockRefs>& b
   });
 }
 
-/// A plain rule `update(y, w, &D, &W) -> gain` for UpdateBlocksIndexed. A rule with FourWide
+/// A plain rule `update(y, w, &D, &W) -> gain` for UpdateBlocksIndexed. A rule with kFourWide
 /// and `Apply4(y, w, ok, D, W)` (SSE2: four consecutive voxels of a z-row, updated where `ok`,
 /// with the float operations of its scalar form) runs four voxels at a time when the frame has
 /// linear truncation and no colour.
@@ -255,10 +254,9 @@ template <typename Update>
 struct PlainUpdate {
   Update update;
 #if defined(__SSE2__)
-  using FourWide = std::bool_constant<FourWideRule<Update>::value>;
-  void Apply4(std::size_t /*b*/, int /*n*/, __m128 y, __m128 w, __m128 ok, float* D,
-              float* W) const {
-    if constexpr (FourWide::value) update.Apply4(y, w, ok, D, W);
+  static constexpr bool kFourWide = FourWideRule<Update>::value;
+  void Apply4(__m128 y, __m128 w, __m128 ok, float* D, float* W) const {
+    if constexpr (kFourWide) update.Apply4(y, w, ok, D, W);
   }
 #endif
   void BeginBlock(std::size_t /*b*/) const {}

@@ -430,50 +430,6 @@ void RFusionIntegrator::Run(bool exact, const cv::Mat& depth_m, const Camera& ca
       }
       return w * inv_sum;  // the gain w / (W + w)
     }
-#if defined(__SSE2__)
-    // The same operations on the four voxels n .. n + 3 of a z-row, where `ok`.
-    using FourWide [[maybe_unused]] = std::true_type;  // read by UpdateBlocksIndexed
-    void Apply4(std::size_t b, int n, __m128 y, __m128 w, __m128 ok, float* D, float* W) const {
-      const __m128 prior = _mm_loadu_ps(W), xbar = _mm_loadu_ps(D);
-      const __m128 sum = _mm_add_ps(prior, w);
-      const __m128 inv_sum = _mm_div_ps(_mm_set1_ps(1.0f), sum);
-      const __m128 rhs = _mm_add_ps(_mm_mul_ps(prior, xbar), _mm_mul_ps(w, y));
-      const __m128 x = _mm_mul_ps(rhs, inv_sum);
-      const __m128 w_new = _mm_min_ps(sum, _mm_set1_ps(max_weight));
-      _mm_storeu_ps(D, _mm_or_ps(_mm_and_ps(ok, x), _mm_andnot_ps(ok, xbar)));
-      _mm_storeu_ps(W, _mm_or_ps(_mm_and_ps(ok, w_new), _mm_andnot_ps(ok, prior)));
-      const int ok_bits = _mm_movemask_ps(ok);
-      SolveBlock& sb = blocks[b];
-      const auto row = static_cast<std::size_t>(n >> 3);
-      const int shift = n & 7;
-      sb.in_s[row] |= static_cast<std::uint8_t>(ok_bits << shift);
-      if (!regularise || ok_bits == 0) return;
-      const __m128 v_w_ref = _mm_set1_ps(w_ref);
-      const __m128 lambda =
-          _mm_div_ps(_mm_mul_ps(_mm_set1_ps(lambda0), v_w_ref), _mm_add_ps(v_w_ref, prior));
-      const __m128 abs_mask = _mm_castsi128_ps(_mm_set1_epi32(0x7FFFFFFF));
-      const __m128 limit = _mm_set1_ps(clamp_limit);
-      const __m128 clamped = _mm_or_ps(_mm_cmpge_ps(_mm_and_ps(y, abs_mask), limit),
-                                       _mm_and_ps(_mm_cmpgt_ps(prior, _mm_setzero_ps()),
-                                                  _mm_cmpge_ps(_mm_and_ps(xbar, abs_mask), limit)));
-      const int clamped_bits = _mm_movemask_ps(clamped) & ok_bits;
-      const int free_bits = ok_bits & ~clamped_bits;
-      const int centre_bits = free_bits & _mm_movemask_ps(_mm_cmpgt_ps(lambda, _mm_setzero_ps()));
-      sb.usable[row] = static_cast<std::uint8_t>((sb.usable[row] & ~(clamped_bits << shift)) |
-                                                 (free_bits << shift));
-      sb.centre[row] |= static_cast<std::uint8_t>(centre_bits << shift);
-      alignas(16) float sum_lane[4], rhs_lane[4], lambda_lane[4];
-      _mm_store_ps(sum_lane, sum);
-      _mm_store_ps(rhs_lane, rhs);
-      _mm_store_ps(lambda_lane, lambda);
-      FrameBlockData& fb = data[b];
-      for (int bits = ok_bits; bits != 0; bits &= bits - 1) {
-        const int lane = __builtin_ctz(static_cast<unsigned>(bits));
-        fb.row[static_cast<std::size_t>(n + lane)] =
-            VoxelRow{sum_lane[lane], rhs_lane[lane], lambda_lane[lane]};
-      }
-    }
-#endif
   };
   internal::UpdateBlocksIndexed(frame, refs,
                                 Fuse{blocks.data(), ws.frame.data(), refs.data(), lambda0, w_ref,

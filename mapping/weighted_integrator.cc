@@ -22,7 +22,7 @@ struct WeightedRule {
     return w * inv_sum;  // the gain w / (W + w), for colour
   }
 #if defined(__SSE2__)
-  using FourWide = std::true_type;
+  static constexpr bool kFourWide = true;
   // The same operations on four consecutive voxels, kept where `ok`.
   void Apply4(__m128 y, __m128 w, __m128 ok, float* D, float* W) const {
     const __m128 d_old = _mm_loadu_ps(D), w_old = _mm_loadu_ps(W);
