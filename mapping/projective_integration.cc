@@ -268,16 +268,16 @@ void MarkRepeatedWalks(const float* row, int width, KeyCollector* out) {
       const __m128i sign = _mm_srai_epi32(d, 31);
       manhattan = _mm_add_epi32(manhattan, _mm_sub_epi32(_mm_xor_si128(d, sign), sign));
     }
-    const __m128i first =
+    const __m128i order =
         _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->crossing_order.data() + u));
-    const __m128i first_left =
+    const __m128i order_left =
         _mm_loadu_si128(reinterpret_cast<const __m128i*>(out->crossing_order.data() + u - 1));
     const __m128i short_walk = _mm_cmpgt_epi32(v_two, manhattan);  // manhattan <= 1
     // Two crossings, or three on three axes: the crossing order fixes the walk.
     const __m128i ordered =
         _mm_or_si128(_mm_cmpeq_epi32(manhattan, v_two),
                      _mm_andnot_si128(unchanged, _mm_cmpeq_epi32(manhattan, _mm_set1_epi32(3))));
-    const __m128i same_order = _mm_and_si128(ordered, _mm_cmpeq_epi32(first, first_left));
+    const __m128i same_order = _mm_and_si128(ordered, _mm_cmpeq_epi32(order, order_left));
     same = _mm_and_si128(same, _mm_or_si128(short_walk, same_order));
     const int mask = _mm_movemask_ps(_mm_castsi128_ps(same));
     for (int lane = 0; lane < 4; ++lane) out->repeats[u + lane] = (mask >> lane) & 1;
