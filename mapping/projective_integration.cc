@@ -198,10 +198,9 @@ void CrossingOrders(int width, KeyCollector* out) {
       const __m128 same = _mm_castsi128_ps(_mm_cmpeq_epi32(ca, cb));
       const __m128 up = _mm_cmpgt_ps(b, a);
       const __m128 caf = _mm_cvtepi32_ps(ca);
-      const __m128 num = _mm_or_ps(_mm_and_ps(up, _mm_sub_ps(_mm_add_ps(caf, v_one), a)),
-                                   _mm_andnot_ps(up, _mm_sub_ps(a, caf)));
+      const __m128 num = Select(up, _mm_sub_ps(_mm_add_ps(caf, v_one), a), _mm_sub_ps(a, caf));
       const __m128 tk = _mm_div_ps(num, _mm_and_ps(_mm_sub_ps(b, a), v_abs));
-      t[k] = _mm_or_ps(_mm_andnot_ps(same, tk), _mm_and_ps(same, v_inf));
+      t[k] = Select(same, v_inf, tk);
     }
     const __m128i lt01 = _mm_castps_si128(_mm_cmplt_ps(t[0], t[1]));
     const __m128i lt02 = _mm_castps_si128(_mm_cmplt_ps(t[0], t[2]));
@@ -474,7 +473,7 @@ std::vector<std::uint64_t> BandBlockKeys(const PreparedFrame& f) {
         for (; u + 4 <= width; u += 4) {
           const __m128 depth = _mm_loadu_ps(row + u);
           const __m128 valid = _mm_cmpord_ps(depth, depth);
-          const __m128 z = _mm_or_ps(_mm_and_ps(valid, depth), _mm_andnot_ps(valid, v_one));
+          const __m128 z = Select(valid, depth, v_one);
           const __m128 uf = _mm_add_ps(_mm_set1_ps(static_cast<float>(u)), v_lane);
           const __m128 ray = _mm_add_ps(v_r0, _mm_mul_ps(uf, v_du));
           const __m128 a_u =

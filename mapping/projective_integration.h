@@ -20,7 +20,6 @@
 #include <limits>
 #include <opencv2/core/mat.hpp>
 #include <type_traits>
-#include <utility>
 #include <vector>
 
 #include "mapping/integrator.h"
@@ -74,6 +73,11 @@ std::vector<BlockRefs> FindBlocks(const PreparedFrame& frame, TsdfGrid* grid);
 void StampMetadata(const std::string& name, const IntegratorOptions& options, TsdfGrid* grid);
 
 #if defined(__SSE2__)
+/// Per lane: `mask` (all ones or all zeros) ? a : b.
+inline __m128 Select(__m128 mask, __m128 a, __m128 b) {
+  return _mm_or_ps(_mm_and_ps(mask, a), _mm_andnot_ps(mask, b));
+}
+
 /// True when a rule runs four voxels at a time: it declares `static constexpr bool kFourWide =
 /// true` and has `Apply4` (see PlainUpdate).
 template <typename T, typename = void>

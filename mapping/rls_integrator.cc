@@ -40,16 +40,15 @@ struct RlsRule {
     const __m128 sum = _mm_add_ps(w_old, w);
     const __m128 plain_gain = _mm_div_ps(w, sum);
     const __m128 floored = _mm_cmplt_ps(plain_gain, v_min_gain);
-    const __m128 gain =
-        _mm_or_ps(_mm_and_ps(floored, v_min_gain), _mm_andnot_ps(floored, plain_gain));
+    const __m128 gain = internal::Select(floored, v_min_gain, plain_gain);
     const __m128 floored_information =
         _mm_div_ps(_mm_mul_ps(v_alpha, w_old), _mm_sub_ps(_mm_set1_ps(1.0f), v_min_gain));
-    const __m128 information = _mm_or_ps(_mm_and_ps(floored, floored_information),
-                                         _mm_andnot_ps(floored, _mm_mul_ps(v_alpha, sum)));
+    const __m128 information =
+        internal::Select(floored, floored_information, _mm_mul_ps(v_alpha, sum));
     const __m128 x_new = _mm_add_ps(x_old, _mm_mul_ps(gain, _mm_sub_ps(y, x_old)));
     const __m128 w_new = _mm_min_ps(information, _mm_set1_ps(max_weight));
-    _mm_storeu_ps(x, _mm_or_ps(_mm_and_ps(ok, x_new), _mm_andnot_ps(ok, x_old)));
-    _mm_storeu_ps(W, _mm_or_ps(_mm_and_ps(ok, w_new), _mm_andnot_ps(ok, w_old)));
+    _mm_storeu_ps(x, internal::Select(ok, x_new, x_old));
+    _mm_storeu_ps(W, internal::Select(ok, w_new, w_old));
   }
 #endif
 };

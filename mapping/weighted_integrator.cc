@@ -31,8 +31,8 @@ struct WeightedRule {
     const __m128 d_new =
         _mm_mul_ps(_mm_add_ps(_mm_mul_ps(w_old, d_old), _mm_mul_ps(w, y)), inv_sum);
     const __m128 w_new = _mm_min_ps(sum, _mm_set1_ps(max_weight));
-    _mm_storeu_ps(D, _mm_or_ps(_mm_and_ps(ok, d_new), _mm_andnot_ps(ok, d_old)));
-    _mm_storeu_ps(W, _mm_or_ps(_mm_and_ps(ok, w_new), _mm_andnot_ps(ok, w_old)));
+    _mm_storeu_ps(D, internal::Select(ok, d_new, d_old));
+    _mm_storeu_ps(W, internal::Select(ok, w_new, w_old));
   }
 #endif
 };
