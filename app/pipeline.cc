@@ -72,11 +72,8 @@ void LoopOptions::Check() const {
 }
 
 void RefreshOptions::Check() const {
-  if (!(min_translation_m > 0.0)) {
-    throw InputError(ErrorContext{"", 0, "refresh.min_translation_m"}, "must be > 0");
-  }
-  if (!(min_rotation_deg > 0.0)) {
-    throw InputError(ErrorContext{"", 0, "refresh.min_rotation_deg"}, "must be > 0");
+  if (!std::isfinite(min_shift_voxels) || !(min_shift_voxels > 0.0)) {
+    throw InputError(ErrorContext{"", 0, "refresh.min_shift_voxels"}, "must be finite and > 0");
   }
   if (!std::isfinite(incremental_min_translation_m) || incremental_min_translation_m < 0.0) {
     throw InputError(ErrorContext{"", 0, "refresh.incremental_min_translation_m"},
@@ -163,6 +160,15 @@ struct RefreshRequest {
   bool final = false;
 };
 
+/// How a frame went into a grid: the pose and uncertainty it was fused with (what de-integrating
+/// it needs, and what the final map is checked against: docs/pipeline.md "When a refresh runs").
+struct FusedAs {
+  FrameId frame;
+  Pose T_w_c = Pose::Identity();  ///< NaN when unknown (a grid resumed from a checkpoint)
+  mapping::PoseUncertainty uncertainty;
+  bool in_grid = false;  ///< it had depth
+};
+
 /// A secondary grid built by the refresh thread, offered for the swap.
 struct RefreshedGrid {
   std::unique_ptr<mapping::TsdfGrid> grid;
@@ -171,14 +177,7 @@ struct RefreshedGrid {
   std::size_t replayed = 0;  ///< frames added to the store after the build started
   bool incremental = false;  ///< built from the previous refresh's grid (refresh.incremental)
   std::size_t reintegrated = 0, kept = 0;  ///< incremental: frames moved / kept
-};
-
-/// How a stored frame went into a refreshed grid (refresh.incremental): what de-integrating it
-/// needs.
-struct FusedAs {
-  Pose T_w_c = Pose::Identity();
-  mapping::PoseUncertainty uncertainty;
-  bool in_grid = false;  ///< it had depth
+  std::vector<FusedAs> frames;  ///< by store sequence, [0, fused_frames)
 };
 
 /// The pose uncertainty passed to the integrators with pose_aware_weights (ALGORITHMS.md §13):
@@ -191,6 +190,52 @@ mapping::PoseUncertainty UncertaintyOf(const mapping::IntegratorOptions& o,
 
 double MovedDeg(const Pose& a, const Pose& b) {
   return RotationAngleRad(a.inverse() * b) * 180.0 / M_PI;
+}
+
+/// How far a frame's surface moves when its pose changes from `a` to `b`, metres: |dt| + angle *
+/// lever_m, with lever_m the farthest fused depth (an upper bound for every point it fused;
+/// docs/pipeline.md "When a refresh runs"). Infinite when a pose is unknown (NaN).
+double ShiftM(const Pose& a, const Pose& b, double lever_m) {
+  // Equal poses are exactly zero (the angle of a^-1 b is rounding noise then): "differs" at the
+  // end of a run means "is not the same pose".
+  if (a.matrix() == b.matrix()) return 0.0;
+  const double shift = (b.translation() - a.translation()).norm() +
+                       RotationAngleRad(a.inverse() * b) * lever_m;
+  return std::isfinite(shift) ? shift : std::numeric_limits<double>::infinity();
+}
+
+/// Every frame in the grid against its pose in the final trajectory (MapPoseDifference).
+MapPoseDifference CompareWithTrajectory(const std::vector<FusedAs>& grid_frames,
+                                        const Trajectory& trajectory,
+                                        const std::vector<FrameId>& frames, double max_depth_m,
+                                        double voxel_size_m) {
+  std::unordered_map<std::int64_t, std::size_t> index;
+  for (std::size_t i = 0; i < frames.size(); ++i) index[frames[i].value()] = i;
+  MapPoseDifference d;
+  for (const FusedAs& as : grid_frames) {
+    const auto it = index.find(as.frame.value());
+    if (!as.in_grid || it == index.end()) continue;
+    const Pose& final_pose = trajectory[it->second].T_w_c;
+    const double shift_m = ShiftM(as.T_w_c, final_pose, max_depth_m);
+    ++d.frames;
+    if (shift_m == 0.0) continue;   // the same pose
+    if (!std::isfinite(shift_m)) {  // fused with an unknown pose
+      d.max_translation_m = d.max_rotation_deg = d.max_shift_voxels = shift_m;
+      continue;
+    }
+    d.max_translation_m =
+        std::max(d.max_translation_m, (final_pose.translation() - as.T_w_c.translation()).norm());
+    d.max_rotation_deg = std::max(d.max_rotation_deg, MovedDeg(as.T_w_c, final_pose));
+    d.max_shift_voxels = std::max(d.max_shift_voxels, shift_m / voxel_size_m);
+  }
+  return d;
+}
+
+/// A pose that matches nothing: the grid's pose of a frame is unknown.
+Pose UnknownPose() {
+  Pose p = Pose::Identity();
+  p.translation().setConstant(std::numeric_limits<double>::quiet_NaN());
+  return p;
 }
 
 }  // namespace
@@ -250,6 +295,10 @@ struct Pipeline::State {
   std::size_t fused_in_store = 0;  ///< store->fused_frames() as the mapping thread last saw it
   std::shared_ptr<mapping::TsdfGrid> retired;  ///< the grid swapped out
   bool swapped = false;                        ///< the offer was taken
+  /// How each frame is in the primary grid, in the order they went in (by store sequence when the
+  /// refresh is on: every stored frame, fused or not); replaced by the refreshed grid's own at a
+  /// swap. Written by the mapping thread only; the refresh thread reads it to decide a refresh.
+  std::vector<FusedAs> grid_frames;
   bool refresh_done = false;                   ///< the refresh thread has exited (under slot_mutex)
   bool ba_done = false;                        ///< the BA thread has exited (under slot_mutex)
 
@@ -346,6 +395,8 @@ Pipeline::Pipeline(const PipelineOptions& options, const DatasetReader& reader)
 }
 
 Pipeline::~Pipeline() = default;
+
+const KeyframeStore* Pipeline::store() const { return state_->store.get(); }
 
 PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                              const std::function<void(const PipelineProgress&)>& progress,
@@ -508,13 +559,16 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       stored.setTo(std::numeric_limits<float>::quiet_NaN(), out_of_range);
       return stored;
     };
-    // After a frame went into the store: tells the refresh thread (its offer may be stale now).
-    auto publish_store_size = [&] {
+    // Notes how a frame is in the primary grid (s.grid_frames). After a frame went into the store
+    // (`stored`) it also tells the refresh thread, whose offer may be stale now.
+    auto note_frame = [&](FrameId frame, const Pose& T_w_c, const mapping::PoseUncertainty& u,
+                          bool in_grid, bool stored) {
       {
         std::lock_guard<std::mutex> lock(s.slot_mutex);
-        s.fused_in_store = s.store->fused_frames();
+        s.grid_frames.push_back({frame, T_w_c, u, in_grid});
+        if (stored) s.fused_in_store = s.store->fused_frames();
       }
-      s.slot_cv.notify_all();
+      if (stored) s.slot_cv.notify_all();
     };
     // At a frame boundary: swap in a refreshed grid that holds every stored frame.
     auto swap_if_ready = [&] {
@@ -525,6 +579,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       s.slot.reset();
       s.retired = std::move(s.primary);  // freed by the refresh thread, not here
       s.primary = std::shared_ptr<mapping::TsdfGrid>(std::move(refreshed.grid));
+      s.grid_frames = std::move(refreshed.frames);
       s.swapped = true;
       lock.unlock();
       s.slot_cv.notify_all();
@@ -554,7 +609,15 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       lost_frames = r.counters.frames_lost;
       s.frames_fused = c.frames_fused_primary;
       s.keyframes = c.keyframes;
-      if (o.refresh.enabled) publish_store_size();
+      // The checkpoint does not say which poses the resumed grid's frames were fused with: as
+      // unknown they differ from every pose, so the first refresh after the resume rebuilds.
+      std::lock_guard<std::mutex> lock(s.slot_mutex);
+      if (s.store) {
+        for (const FusedFrameInfo& f : s.store->FusedFrames()) {
+          s.grid_frames.push_back({f.frame, UnknownPose(), {}, f.depth_quantum_m > 0.0});
+        }
+        s.fused_in_store = s.store->fused_frames();
+      }
     }
     // A checkpoint of the state after frame `index` (docs/pipeline.md "Checkpoints"), taken at
     // the next frame boundary, where every thread's part is consistent with that frame: the BA
@@ -613,6 +676,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (t.checkpoint_tracking) pending_checkpoint.emplace(t.index, t.checkpoint_tracking);
       if (t.lost) ++lost_frames;
       const Frame& frame = *t.frame;
+      const mapping::PoseUncertainty frame_uncertainty =
+          UncertaintyOf(o.integrator_options, t.tracking.covariance, t.tracking.covariance_ok);
       Pose T_w_c = t.T_o_c;
       Pose T_ref_c = Pose::Identity();
       std::unique_lock<std::mutex> pose_lock(s.pose_mutex, std::defer_lock);
@@ -660,7 +725,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           t.depth = depth;  // fused below without filtering twice
           kf.features = std::move(t.tracking.keyframe_features);
           s.store->Add(std::move(kf));
-          if (o.refresh.enabled) publish_store_size();
+          note_frame(frame.id, T_w_c, frame_uncertainty, !t.lost && !depth.empty(),
+                     o.refresh.enabled);
           pose_lock.unlock();
           s.ba_requests.Push(std::move(request));
           // A running solve gives way when a second keyframe arrived during it (the BA thread
@@ -685,9 +751,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const cv::Mat color = t.color;
       {
         const auto t0 = Clock::now();
-        integrator->Integrate(
-            depth, s.camera, T_w_c, s.primary.get(), color,
-            UncertaintyOf(o.integrator_options, t.tracking.covariance, t.tracking.covariance_ok));
+        integrator->Integrate(depth, s.camera, T_w_c, s.primary.get(), color, frame_uncertainty);
         times.Add("integrate", MsSince(t0));
       }
       ++c.frames_fused_primary;
@@ -701,7 +765,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         s.store->AddFrame(frame.id, frame.t_ns, reference, T_ref_c,
                           KeyframeImages{storable_depth(depth), color});
         times.Add("store_frame", MsSince(t0));
-        publish_store_size();
+        note_frame(frame.id, T_w_c, frame_uncertainty, true, true);
+      } else if (!o.refresh.enabled && !(t.is_keyframe && s.use_store)) {
+        // Without the refresh the entries need not follow the store (a keyframe is noted above).
+        note_frame(frame.id, T_w_c, frame_uncertainty, true, false);
       }
       if (c.frames_fused_primary % 10 == 0) s.voxels = s.primary->ActiveVoxelCount();
       if (c.frames_fused_primary % 100 == 0)
@@ -1129,11 +1196,10 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     s.slot_cv.notify_all();
   };
 
-  // ---- refresh: a secondary grid from every stored frame when the keyframe poses moved.
+  // ---- refresh: a secondary grid from every stored frame when their poses moved.
   auto refresh_body = [&] {
     const std::unique_ptr<mapping::Integrator> integrator =
         mapping::MakeIntegrator(o.integrator, o.integrator_options);
-    std::unordered_map<std::int64_t, Pose> fused_with;  // pose each keyframe was fused with
     // refresh.incremental (docs/pipeline.md "Incremental refresh"): a copy of the grid last
     // swapped in, as offered, and how each stored frame [0, base_frames.size()) went into it.
     std::unique_ptr<mapping::TsdfGrid> base;
@@ -1152,16 +1218,14 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     // keyframe's pose from `poses`; appends how each went in to `fused_as`.
     auto fuse = [&](const std::vector<FusedFrameInfo>& frames,
                     const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
-                    std::unordered_map<std::int64_t, Pose>* used, std::vector<FusedAs>* fused_as,
-                    mapping::TsdfGrid* mirror = nullptr) {
+                    std::vector<FusedAs>* fused_as, mapping::TsdfGrid* mirror = nullptr) {
       const auto uncertainty = uncertainty_map();
       for (const FusedFrameInfo& f : frames) {
         if (s.failed) return;
-        const Pose& T_w_k = poses.at(f.reference.value());
-        (*used)[f.reference.value()] = T_w_k;
         ++out->fused_frames;
         FusedAs as;
-        as.T_w_c = T_w_k * f.T_ref_c;
+        as.frame = f.frame;
+        as.T_w_c = poses.at(f.reference.value()) * f.T_ref_c;
         const auto u = uncertainty.find(f.reference.value());
         if (u != uncertainty.end()) as.uncertainty = u->second;
         const std::shared_ptr<const KeyframeImages> images = s.store->FusedImages(f.sequence);
@@ -1184,9 +1248,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     // (out untouched, base kept) when the base does not fit the store.
     auto update_base = [&](const std::vector<FusedFrameInfo>& frames,
                            const std::unordered_map<std::int64_t, Pose>& poses, RefreshedGrid* out,
-                           std::unordered_map<std::int64_t, Pose>* used,
-                           std::vector<FusedAs>* fused_as) {
+                           std::vector<FusedAs>* fused_as, bool final) {
       if (!base || base_frames.size() > frames.size()) return false;
+      // The final refresh re-integrates every frame whose pose changed at all: the final map is
+      // the map of the final poses.
+      const double epsilon_m = final ? 0.0 : o.refresh.incremental_min_translation_m;
+      const double epsilon_deg = final ? 0.0 : o.refresh.incremental_min_rotation_deg;
       for (std::size_t i = 0; i < base_frames.size(); ++i) {
         if (frames[i].sequence != i) return false;
       }
@@ -1206,9 +1273,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         const auto u = uncertainty.find(f.reference.value());
         const mapping::PoseUncertainty pu =
             u != uncertainty.end() ? u->second : mapping::PoseUncertainty{};
-        const bool moved = (T_w_c.translation() - as.T_w_c.translation()).norm() >
-                               o.refresh.incremental_min_translation_m ||
-                           MovedDeg(as.T_w_c, T_w_c) > o.refresh.incremental_min_rotation_deg ||
+        const bool moved = (T_w_c.translation() - as.T_w_c.translation()).norm() > epsilon_m ||
+                           MovedDeg(as.T_w_c, T_w_c) > epsilon_deg ||
                            pu.translation_sigma_m != as.uncertainty.translation_sigma_m ||
                            pu.rotation_sigma_rad != as.uncertainty.rotation_sigma_rad;
         if (!moved || !as.in_grid) {
@@ -1223,7 +1289,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         integrator->Integrate(images->depth, s.camera, T_w_c, out->grid.get(), images->color, pu);
         as.T_w_c = T_w_c;
         as.uncertainty = pu;
-        (*used)[f.reference.value()] = poses.at(f.reference.value());
         ++out->reintegrated;
       }
       return true;
@@ -1243,42 +1308,48 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       const std::vector<FusedFrameInfo> frames = s.store->FusedFrames();
       const std::unordered_map<std::int64_t, Pose> snapshot = pose_map();
       if (frames.empty()) continue;
-      double moved_m = 0.0, moved_deg = 0.0;
-      for (const auto& [id, pose] : snapshot) {
-        auto it = fused_with.find(id);
-        if (it == fused_with.end()) {  // never refreshed: fused with its insertion pose
-          it = fused_with.emplace(id, s.store->T_w_c_initial(KeyframeId(id))).first;
-        }
-        const Pose& before = it->second;
-        moved_m = std::max(moved_m, (pose.translation() - before.translation()).norm());
-        moved_deg = std::max(moved_deg, MovedDeg(before, pose));
+      // When a refresh runs (docs/pipeline.md): mid-run when a frame's surface would move by
+      // min_shift_voxels; at the end whenever any frame's final pose differs from its pose in the
+      // grid, so that the final map is the map of the final poses.
+      std::vector<FusedAs> in_primary;
+      {
+        std::lock_guard<std::mutex> lock(s.slot_mutex);
+        in_primary = s.grid_frames;
       }
-      if (moved_m < o.refresh.min_translation_m && moved_deg < o.refresh.min_rotation_deg) {
-        continue;
+      double shift_m = 0.0;
+      for (const FusedFrameInfo& f : frames) {
+        // Frames the mapping thread has stored but not yet noted go into its grid at the pose
+        // they are re-fused with here.
+        if (f.sequence >= in_primary.size() || !in_primary[f.sequence].in_grid) continue;
+        shift_m = std::max(shift_m, ShiftM(in_primary[f.sequence].T_w_c,
+                                           snapshot.at(f.reference.value()) * f.T_ref_c,
+                                           o.integrator_options.max_depth_m));
       }
+      const double shift_voxels = shift_m / o.grid.voxel_size_m;
+      if (final ? !(shift_voxels > 0.0) : shift_voxels < o.refresh.min_shift_voxels) continue;
+      Log().debug("run: {}refresh: a frame's surface moved {:.3g} voxels", final ? "final " : "",
+                  shift_voxels);
       s.refresh_running = true;
       const auto t0 = Clock::now();
       RefreshedGrid refreshed;
       std::vector<FusedAs> fused_as;  // by store sequence, as fused into refreshed.grid
-      std::unordered_map<std::int64_t, Pose> used;
-      if (o.refresh.incremental && update_base(frames, snapshot, &refreshed, &used, &fused_as)) {
+      if (o.refresh.incremental && update_base(frames, snapshot, &refreshed, &fused_as, final)) {
         s.refresh_times.Add("refresh_incremental", MsSince(t0));
         // Frames stored after the base was offered: fused as in a full rebuild.
         const std::vector<FusedFrameInfo> rest(frames.begin() + fused_as.size(), frames.end());
-        fuse(rest, snapshot, &refreshed, &used, &fused_as);
+        fuse(rest, snapshot, &refreshed, &fused_as);
       } else {
         base.reset();
         base_frames.clear();
         refreshed.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
-        fuse(frames, snapshot, &refreshed, &used, &fused_as);
+        fuse(frames, snapshot, &refreshed, &fused_as);
       }
       s.refresh_times.Add("refresh", MsSince(t0));
       if (refreshed.incremental && o.refresh.incremental_verify && !s.failed) {
         RefreshedGrid full;
         full.grid = std::make_unique<mapping::TsdfGrid>(o.grid);
-        std::unordered_map<std::int64_t, Pose> full_used;
         std::vector<FusedAs> full_as;
-        fuse(frames, snapshot, &full, &full_used, &full_as);
+        fuse(frames, snapshot, &full, &full_as);
         s.incremental_checks.push_back(mapping::CompareGrids(*refreshed.grid, *full.grid));
         const mapping::GridDifference& d = s.incremental_checks.back();
         Log().debug(
@@ -1305,7 +1376,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         if (!newer.empty()) {
           const auto t1 = Clock::now();
           const std::size_t before = refreshed.fused_frames;
-          fuse(newer, pose_map(), &refreshed, &used, &fused_as, next_base.get());
+          fuse(newer, pose_map(), &refreshed, &fused_as, next_base.get());
           refreshed.replayed += refreshed.fused_frames - before;
           s.refresh_times.Add("replay", MsSince(t1));
           continue;
@@ -1313,6 +1384,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         std::unique_lock<std::mutex> lock(s.slot_mutex);
         if (s.fused_in_store != refreshed.fused_frames) continue;  // stored meanwhile
         s.swapped = false;
+        refreshed.frames = fused_as;
         s.slot = std::move(refreshed);
         lock.unlock();
         s.slot_cv.notify_all();
@@ -1329,7 +1401,6 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       }
       s.refresh_running = false;
       if (!swapped) break;
-      for (const auto& [id, pose] : used) fused_with[id] = pose;
       if (o.refresh.incremental) {
         base = std::move(next_base);
         base_frames = std::move(fused_as);
@@ -1479,6 +1550,9 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     r.trajectory_frames.push_back(f.frame);
   }
   if (s.store) r.keyframe_stats = s.store->stats();
+  r.map_pose_difference =
+      CompareWithTrajectory(s.grid_frames, r.trajectory, r.trajectory_frames,
+                            o.integrator_options.max_depth_m, o.grid.voxel_size_m);
   r.landmarks = s.landmarks;
   r.landmarks_culled = s.landmarks_culled;
   r.interrupted = s.interrupted;

@@ -136,10 +136,12 @@ struct LoopOptions {
 
 struct RefreshOptions {
   bool enabled = true;  ///< rebuild the map from the keyframes when their poses moved
-  /// A refresh starts when a keyframe's pose moved more than this since it was fused, m or deg.
-  double min_translation_m = 0.05;
-  double min_rotation_deg = 0.5;
-  /// Refresh once more after the final BA so the map carries the final poses.
+  /// A refresh starts when a fused frame's current pose would move its surface by more than this
+  /// many voxels of the grid from where the grid has it (docs/pipeline.md "When a refresh runs":
+  /// the shift |dt| + angle * max_depth_m, an upper bound on how far a fused point moves).
+  double min_shift_voxels = 1.0;
+  /// Refresh once more after the final BA whenever any fused frame's final pose differs from the
+  /// pose it is in the grid with, so the map is the map of the final poses.
   bool at_end = true;
   /// Incremental refresh (docs/pipeline.md "Incremental refresh"): keep a copy of the grid last
   /// swapped in (the base) and, on the next refresh, de-integrate from it only the frames whose
@@ -228,6 +230,17 @@ struct PipelineCounters {
   std::size_t checkpoints = 0;  ///< checkpoints written (this process)
 };
 
+/// How far the final map's frames are from the final trajectory (docs/pipeline.md "When a refresh
+/// runs"): over every frame in the final grid, the largest difference between the pose it was
+/// fused with and its pose in PipelineResult::trajectory. Zero when the map is the map of the
+/// final poses.
+struct MapPoseDifference {
+  std::size_t frames = 0;         ///< frames in the final grid that were compared
+  double max_translation_m = 0.0;
+  double max_rotation_deg = 0.0;
+  double max_shift_voxels = 0.0;  ///< the refresh trigger's measure of the largest difference
+};
+
 struct PipelineResult {
   std::shared_ptr<const mapping::TsdfGrid> grid;  ///< the final primary grid
   Trajectory trajectory;     ///< every tracked frame, final (corrected) poses, T_w_c
@@ -251,6 +264,7 @@ struct PipelineResult {
   /// refresh.incremental_verify: each incremental build (before its catch-up) against the full
   /// rebuild from the same store snapshot and poses, in the order they were built.
   std::vector<mapping::GridDifference> incremental_checks;
+  MapPoseDifference map_pose_difference;
 };
 
 /// A snapshot of the progress for the terminal, taken from atomics (any thread).
@@ -284,6 +298,9 @@ class Pipeline {
                      double progress_period_s = 0.5);
 
   const PipelineOptions& options() const { return options_; }
+  /// The keyframe store (null without BA): after Run(), every fused frame's stored images when
+  /// the refresh is on, and the keyframes' final poses.
+  const KeyframeStore* store() const;
 
  private:
   struct State;

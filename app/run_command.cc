@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
@@ -108,10 +109,12 @@ std::vector<ConfigKey> RunConfigSchema() {
        "pose graph: rotation sigma of a sequential edge per metre, radians"},
       {"refresh.enabled", T::kBool, "true",
        "re-fuse the keyframes with corrected poses into a secondary grid and swap it in"},
-      {"refresh.min_translation_m", T::kDouble, "0.05",
-       "refresh when a keyframe moved more than this since it was fused, metres"},
-      {"refresh.min_rotation_deg", T::kDouble, "0.5", "... or turned more than this, degrees"},
-      {"refresh.at_end", T::kBool, "true", "a refresh after the final BA"},
+      {"refresh.min_shift_voxels", T::kDouble, "1",
+       "refresh when a fused frame's surface would move more than this, voxels "
+       "(|dt| + angle x max_depth_m)"},
+      {"refresh.at_end", T::kBool, "true",
+       "after the final BA, refresh whenever any frame's final pose differs from its pose in "
+       "the map"},
       {"refresh.incremental", T::kBool, "false",
        "re-integrate only the frames that moved (weighted integrator; docs/pipeline.md)"},
       {"refresh.incremental_min_translation_m", T::kDouble, "0.01",
@@ -227,8 +230,7 @@ int RunRun(const RunArgs& args) {
   o.loop.translation_sigma_per_m = config.GetDouble("loop.translation_sigma_per_m");
   o.loop.rotation_sigma_rad_per_m = config.GetDouble("loop.rotation_sigma_rad_per_m");
   o.refresh.enabled = config.GetBool("refresh.enabled");
-  o.refresh.min_translation_m = config.GetDouble("refresh.min_translation_m");
-  o.refresh.min_rotation_deg = config.GetDouble("refresh.min_rotation_deg");
+  o.refresh.min_shift_voxels = config.GetDouble("refresh.min_shift_voxels");
   o.refresh.at_end = config.GetBool("refresh.at_end");
   o.refresh.incremental = config.GetBool("refresh.incremental");
   o.refresh.incremental_min_translation_m =
@@ -422,6 +424,15 @@ int RunRun(const RunArgs& args) {
         {"last_max_rel_weight", last.max_rel_weight}, {"worst_max_abs_tsdf", worst_max},
         {"worst_mean_abs_tsdf", worst_mean}};
   }
+  {
+    // Whether the map is the map of the final poses (docs/pipeline.md "When a refresh runs").
+    const pipeline::MapPoseDifference& d = result.map_pose_difference;
+    auto finite_or_null = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nullptr; };
+    report["map_vs_trajectory"] = {{"frames", d.frames},
+                                   {"max_translation_m", finite_or_null(d.max_translation_m)},
+                                   {"max_rotation_deg", finite_or_null(d.max_rotation_deg)},
+                                   {"max_shift_voxels", finite_or_null(d.max_shift_voxels)}};
+  }
   report["landmarks"] = result.landmarks;
   report["landmarks_culled"] = result.landmarks_culled;
   report["interrupted"] = result.interrupted;
@@ -549,6 +560,22 @@ int RunRun(const RunArgs& args) {
       "%zu triangles, peak RSS %.0f MB\n",
       c.frames_in_final_grid, c.keyframes_in_final_grid, c.frames_replayed,
       result.grid->ActiveVoxelCount(), mesh.faces.size(), PeakRssMb());
+  const pipeline::MapPoseDifference& pose_difference = result.map_pose_difference;
+  if (pose_difference.max_shift_voxels > 0.0) {
+    // The map and trajectory.*.txt disagree: say by how much and why.
+    const pipeline::RefreshOptions& ro = system.options().refresh;
+    std::printf(
+        "run: note: the map holds %zu frames at poses up to %.3f m / %.2f deg (%.2f voxels) from "
+        "the final trajectory (%s)\n",
+        pose_difference.frames, pose_difference.max_translation_m,
+        pose_difference.max_rotation_deg, pose_difference.max_shift_voxels,
+        !ro.enabled  ? "refresh.enabled is false"
+        : !ro.at_end ? "refresh.at_end is false"
+                     : "the final refresh did not cover them");
+  } else if (pose_difference.frames > 0) {
+    std::printf("run: the map holds its %zu frames at their final poses\n",
+                pose_difference.frames);
+  }
   if (!eval_line.empty()) std::printf("run: eval: %s\n", eval_line.c_str());
   std::printf(
       "run: written %s/mesh.ply, map.vdb, trajectory.tum.txt, trajectory.kitti.txt, "

@@ -19,6 +19,5 @@ ba:
   local_window_keyframes: 10
 refresh:
   enabled: true
-  min_translation_m: 0.2
 checkpoint:
   every_frames: 500       # a checkpoint every 500 frames; continue a killed run with --resume

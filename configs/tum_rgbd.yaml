@@ -10,4 +10,3 @@ ba:
   enabled: true
 refresh:
   enabled: true
-  min_translation_m: 0.02

@@ -21,8 +21,7 @@ inline pipeline::PipelineOptions StreetPipelineOptions(const std::string& dir) {
   o.dense_stereo.max_disparity_px = 64;
   o.max_frames = 30;
   o.ba.local.local_window_keyframes = 5;
-  o.refresh.min_translation_m = 1e-4;  // refresh after every usable BA
-  o.refresh.min_rotation_deg = 1e-3;
+  o.refresh.min_shift_voxels = 1e-3;  // refresh after every usable BA
   o.keyframes.spill_dir = dir + "/spill";
   return o;
 }
