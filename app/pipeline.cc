@@ -737,7 +737,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         ++s.keyframes;
       } else if (reference.valid()) {
         T_ref_c = T_o_k.at(reference.value()).inverse() * t.T_o_c;
-        T_w_c = T_w_k(reference) * T_ref_c;
+        // Without BA the map pose is the odometry pose, taken as it is (as in the trajectory).
+        if (s.use_store) T_w_c = T_w_k(reference) * T_ref_c;
       }
       s.records.push_back({frame.id, frame.t_ns, reference, T_ref_c, t.T_o_c});
       if (t.lost || t.depth.empty()) continue;
