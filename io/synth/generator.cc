@@ -26,7 +26,9 @@ namespace fs = std::filesystem;
 SceneKind ParseSceneKind(const std::string& name) {
   if (name == "room") return SceneKind::kRoom;
   if (name == "street") return SceneKind::kStreet;
-  throw InputError(ErrorContext{"", 0, "scene"}, "unknown scene '" + name + "' (room | street)");
+  if (name == "highway") return SceneKind::kHighway;
+  throw InputError(ErrorContext{"", 0, "scene"},
+                   "unknown scene '" + name + "' (room | street | highway)");
 }
 
 DepthNoise ParseDepthNoise(const std::string& name) {
@@ -61,7 +63,17 @@ void SynthOptions::Check() const {
 
 namespace {
 
-const char* SceneName(SceneKind s) { return s == SceneKind::kRoom ? "room" : "street"; }
+const char* SceneName(SceneKind s) {
+  switch (s) {
+    case SceneKind::kRoom:
+      return "room";
+    case SceneKind::kHighway:
+      return "highway";
+    case SceneKind::kStreet:
+    default:
+      return "street";
+  }
+}
 const char* NoiseName(DepthNoise n) {
   switch (n) {
     case DepthNoise::kNone:
@@ -206,8 +218,11 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
       PerturbPoses(truth, o.pose_noise_sigma_m, o.pose_drift_sigma_m, o.seed);
   const bool perturbed = o.pose_noise_sigma_m > 0.0 || o.pose_drift_sigma_m > 0.0;
 
-  const Scene scene = room ? BuildRoom(static_cast<std::uint32_t>(o.seed))
-                           : BuildStreet(GroundPath(truth), static_cast<std::uint32_t>(o.seed));
+  const bool highway = o.scene == SceneKind::kHighway;
+  const auto seed = static_cast<std::uint32_t>(o.seed);
+  const Scene scene = room      ? BuildRoom(seed)
+                      : highway ? BuildHighway(GroundPath(truth), seed)
+                                : BuildStreet(GroundPath(truth), seed);
 
   const bool tum = o.format != OutputFormat::kKitti;
   const bool kitti = o.format != OutputFormat::kTum;
@@ -223,7 +238,7 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
   }
 
   RenderOptions render_options;
-  render_options.max_depth_m = room ? 20.0 : 120.0;
+  render_options.max_depth_m = room ? 20.0 : highway ? 250.0 : 120.0;
   std::atomic<long long> render_ns{0};
   std::atomic<int> views{0};
   Pose T_left_right = Pose::Identity();
@@ -312,7 +327,8 @@ SynthSummary GenerateSequence(const SynthOptions& input) {
   summary.out_dir = top;
   summary.render_ms_per_frame = views > 0 ? render_ns.load() * 1e-6 / views.load() : 0.0;
   if (o.write_mesh) {
-    const Mesh mesh = room ? scene.GroundTruthMesh(0.05) : scene.GroundTruthMesh(1.0);
+    // The highway's land reaches 180 m from the road: a coarser mesh keeps the file small.
+    const Mesh mesh = scene.GroundTruthMesh(room ? 0.05 : highway ? 2.0 : 1.0);
     summary.mesh_triangles = mesh.faces.size();
     WritePly(top + "/gt_mesh.ply", mesh);
   }

@@ -332,51 +332,50 @@ class PathIndex {
   std::unordered_map<std::int64_t, std::vector<Sample>> cells_;
 };
 
-}  // namespace
-
-Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed,
-                  double road_half_width_m) {
-  Scene scene;
-  MaterialMaker mat(seed);
-  std::mt19937& rng = mat.rng();
-  std::uniform_real_distribution<double> uni(0.0, 1.0);
-  const double w = road_half_width_m;
-  std::vector<Eigen::Vector2d> path_xy;
-  path_xy.reserve(ground_path.size());
-  for (const auto& p : ground_path) path_xy.push_back(p.head<2>());
-  PathIndex index(ground_path, 10.0);
-
-  // Arc-length parameterisation of the path (horizontal distance).
-  std::vector<double> s(ground_path.size(), 0.0);
-  for (std::size_t i = 1; i < path_xy.size(); ++i)
-    s[i] = s[i - 1] + (path_xy[i] - path_xy[i - 1]).norm();
-  const double total = s.empty() ? 0.0 : s.back();
-  auto at = [&](double arc, Eigen::Vector3d* pos, Eigen::Vector2d* tangent) {
-    if (ground_path.size() == 1) {
-      *pos = ground_path[0];
+// The path's horizontal arc length, and the road surface and heading at any arc length.
+class PathFrame {
+ public:
+  explicit PathFrame(const std::vector<Eigen::Vector3d>& ground_path) : path_(ground_path) {
+    xy_.reserve(path_.size());
+    for (const auto& p : path_) xy_.push_back(p.head<2>());
+    s_.assign(path_.size(), 0.0);
+    for (std::size_t i = 1; i < xy_.size(); ++i) s_[i] = s_[i - 1] + (xy_[i] - xy_[i - 1]).norm();
+  }
+  double total() const { return s_.empty() ? 0.0 : s_.back(); }
+  /// The road surface point and the unit tangent at arc length `arc` (clamped to the path).
+  void At(double arc, Eigen::Vector3d* pos, Eigen::Vector2d* tangent) const {
+    if (path_.size() == 1) {
+      *pos = path_[0];
       *tangent = Eigen::Vector2d::UnitX();
       return;
     }
-    auto it = std::upper_bound(s.begin(), s.end(), arc);
+    auto it = std::upper_bound(s_.begin(), s_.end(), arc);
     std::size_t i =
-        std::min<std::size_t>(std::max<std::ptrdiff_t>(it - s.begin(), 1), s.size() - 1);
-    const double seg = std::max(1e-9, s[i] - s[i - 1]);
-    const double f = std::clamp((arc - s[i - 1]) / seg, 0.0, 1.0);
-    *pos = ground_path[i - 1] + f * (ground_path[i] - ground_path[i - 1]);
-    const Eigen::Vector2d d = path_xy[i] - path_xy[i - 1];
+        std::min<std::size_t>(std::max<std::ptrdiff_t>(it - s_.begin(), 1), s_.size() - 1);
+    const double seg = std::max(1e-9, s_[i] - s_[i - 1]);
+    const double f = std::clamp((arc - s_[i - 1]) / seg, 0.0, 1.0);
+    *pos = path_[i - 1] + f * (path_[i] - path_[i - 1]);
+    const Eigen::Vector2d d = xy_[i] - xy_[i - 1];
     *tangent = d.norm() > 1e-9 ? Eigen::Vector2d(d.normalized()) : Eigen::Vector2d::UnitX();
-  };
+  }
 
-  // Ground: tiles along the path, each tilted to pass through the road surface at its two ends,
-  // wide enough to carry the buildings, lengthened at the joints so that turns leave no wedge.
-  const Material ground = mat.Make(0.08, 0.6);
-  const double tile_half_width = w + 16.0;
+ private:
+  const std::vector<Eigen::Vector3d>& path_;
+  std::vector<Eigen::Vector2d> xy_;
+  std::vector<double> s_;
+};
+
+// Ground: tiles along the path, each tilted to pass through the road surface at its two ends,
+// `tile_half_width` to each side, lengthened at the joints so that turns leave no wedge; the top
+// `top_offset_m` above the road surface.
+void AddGroundTiles(const PathFrame& path, double tile_half_width, const Material& ground,
+                    Scene* scene, double top_offset_m = 0.0) {
   const double tile_step = 5.0;
   std::vector<Eigen::Vector3d> keys;
-  for (double arc = 0.0; arc < total + tile_step; arc += tile_step) {
+  for (double arc = 0.0; arc < path.total() + tile_step; arc += tile_step) {
     Eigen::Vector3d p;
     Eigen::Vector2d t;
-    at(std::min(arc, total), &p, &t);
+    path.At(std::min(arc, path.total()), &p, &t);
     if (keys.empty() || (p.head<2>() - keys.back().head<2>()).norm() > 0.5) keys.push_back(p);
   }
   if (keys.size() == 1) keys.push_back(keys[0] + Eigen::Vector3d(1, 0, 0));
@@ -403,12 +402,31 @@ Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t
     const double thickness = 1.0;
     const double half_length = 0.5 * length / std::cos(pitch) + extension;
     T.translation() = 0.5 * (a + b);
-    T.translation() -= 0.5 * thickness * T.linear().col(2);
+    T.translation() += (top_offset_m - 0.5 * thickness) * T.linear().col(2);
     Primitive tile =
         Primitive::Box(T, Eigen::Vector3d(half_length, tile_half_width, 0.5 * thickness), 0);
     tile.mesh_faces = 1u << 5;  // only the top is ever seen
-    scene.Add(tile, ground);
+    scene->Add(tile, ground);
   }
+}
+
+}  // namespace
+
+Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed,
+                  double road_half_width_m) {
+  Scene scene;
+  MaterialMaker mat(seed);
+  std::mt19937& rng = mat.rng();
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double w = road_half_width_m;
+  PathIndex index(ground_path, 10.0);
+  const PathFrame path(ground_path);
+  const double total = path.total();
+  auto at = [&](double arc, Eigen::Vector3d* pos, Eigen::Vector2d* tangent) {
+    path.At(arc, pos, tangent);
+  };
+  // Wide enough to carry the buildings.
+  AddGroundTiles(path, w + 16.0, mat.Make(0.08, 0.6), &scene);
 
   for (double side : {-1.0, 1.0}) {
     // Facades, founded 2 m below the road so that slopes leave no gap under them.
@@ -453,6 +471,86 @@ Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t
           scene.Add(Primitive::Box(Placed(c.x(), c.y(), p.z() + half3.z(), yaw), half3, 0),
                     mat.Make(0.06));
         }
+      }
+    }
+  }
+  scene.Finalize();
+  return scene;
+}
+
+Scene BuildHighway(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed) {
+  Scene scene;
+  MaterialMaker mat(seed);
+  std::mt19937& rng = mat.rng();
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  const double w = 10.0;  // road half-width: two lanes each way
+  PathIndex index(ground_path, 10.0);
+  const PathFrame path(ground_path);
+  const double total = path.total();
+  // Asphalt with little texture (as on a real highway, where the near road gives few corners),
+  // and textured open land beyond the rails to past the farthest structures, 5 cm lower so that
+  // the road covers it.
+  constexpr double kFarthestM = 150.0;
+  AddGroundTiles(path, w + 1.5, mat.Make(0.1, 0.08), &scene);
+  AddGroundTiles(path, kFarthestM + 30.0, mat.Make(0.6, 0.7), &scene, -0.05);
+
+  const Material rail = mat.Make(0.5, 0.15);  // plain metal: few corners
+  const Material post = mat.Make(0.5, 0.15);
+  for (double side : {-1.0, 1.0}) {
+    // Guard rails: a beam 0.3 m high on posts, in 4 m pieces that follow the curve.
+    constexpr double kPieceM = 4.0;
+    for (double arc = 0.0; arc < total; arc += kPieceM) {
+      Eigen::Vector3d p;
+      Eigen::Vector2d t;
+      path.At(arc + 0.5 * kPieceM, &p, &t);
+      const Eigen::Vector2d n(-t.y(), t.x());
+      const Eigen::Vector2d c = p.head<2>() + side * (w + 0.5) * n;
+      const double yaw = std::atan2(t.y(), t.x());
+      if (index.DistanceToRectangle(c, yaw, Eigen::Vector2d(0.5 * kPieceM, 0.1), w) < w - 0.5) {
+        continue;  // the path crosses here
+      }
+      scene.Add(Primitive::Box(Placed(c.x(), c.y(), p.z() + 0.75, yaw),
+                               Eigen::Vector3d(0.5 * kPieceM + 0.05, 0.08, 0.15), 0),
+                rail);
+      scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 0.3), 0.06, 0.3, 0), post);
+    }
+    // Lamp and sign posts at the road edge.
+    for (double arc = 40.0 * uni(rng); arc < total; arc += 40.0 + 30.0 * uni(rng)) {
+      Eigen::Vector3d p;
+      Eigen::Vector2d t;
+      path.At(arc, &p, &t);
+      const Eigen::Vector2d c = p.head<2>() + side * (w + 3.0) * Eigen::Vector2d(-t.y(), t.x());
+      if (index.DistanceToRectangle(c, 0.0, Eigen::Vector2d(0.15, 0.15), w) < w - 1.0) continue;
+      scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 4.0), 0.12, 4.0, 0),
+                mat.Make(0.05));
+    }
+    // Sparse structures 20-150 m from the road: barns and halls (boxes), trees (a trunk under a
+    // crown), far apart, so that most of what the camera sees is far.
+    for (double arc = 30.0 * uni(rng); arc < total; arc += 15.0 + 35.0 * uni(rng)) {
+      Eigen::Vector3d p;
+      Eigen::Vector2d t;
+      path.At(arc, &p, &t);
+      const Eigen::Vector2d n(-t.y(), t.x());
+      const double distance = 20.0 + (kFarthestM - 20.0) * uni(rng);
+      const Eigen::Vector2d c = p.head<2>() + side * distance * n;
+      const double yaw = std::atan2(t.y(), t.x()) + 0.6 * (uni(rng) - 0.5);
+      if (uni(rng) < 0.55) {
+        const Eigen::Vector3d half(5.0 + 12.0 * uni(rng), 4.0 + 8.0 * uni(rng),
+                                   0.5 * (5.0 + 20.0 * uni(rng)) + 1.0);
+        if (index.DistanceToRectangle(c, yaw, half.head<2>(), w) < w + 5.0) continue;
+        Primitive building = Primitive::Box(Placed(c.x(), c.y(), p.z() + half.z() - 1.0, yaw),
+                                            half, 0);
+        building.mesh_faces = 0x3F & ~(1u << 4);  // the buried base is never seen
+        scene.Add(building, mat.Make(1.2));
+      } else {
+        const double crown = 2.0 + 3.0 * uni(rng);
+        const double trunk = 2.0 + 3.0 * uni(rng);
+        if (index.DistanceToRectangle(c, 0.0, Eigen::Vector2d(crown, crown), w) < w + 5.0) continue;
+        scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 0.5 * trunk), 0.3, 0.5 * trunk,
+                                      0),
+                  mat.Make(0.1));
+        scene.Add(Primitive::Sphere(Eigen::Vector3d(c.x(), c.y(), p.z() + trunk + crown), crown, 0),
+                  mat.Make(0.8));
       }
     }
   }

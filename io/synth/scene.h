@@ -59,4 +59,9 @@ Scene BuildRoom(std::uint32_t seed);
 Scene BuildStreet(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed,
                   double road_half_width_m = 7.0);
 
+/// A KITTI-01-like highway along a ground path: a 20 m wide road with guard rails and posts,
+/// textured open land to 180 m on each side, and sparse structures (halls, barns, trees) 20-150 m
+/// from the road, so that most of what a camera sees is tens of metres away (small disparities).
+Scene BuildHighway(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_t seed);
+
 }  // namespace dg::synth

@@ -9,7 +9,7 @@
 
 namespace dg::synth {
 
-enum class SceneKind { kRoom, kStreet };
+enum class SceneKind { kRoom, kStreet, kHighway };
 enum class TrajectoryKind { kOrbit, kWalk, kLoop, kFast };
 
 /// Camera at `eye` looking at `target` with world up +z (no roll).

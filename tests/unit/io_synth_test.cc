@@ -465,5 +465,41 @@ TEST(SynthStreetRealPath, KittiZeroZeroDrivesThroughAnOpenStreet) {
   EXPECT_EQ(blocked, 0);
 }
 
+// The highway is the far-field scene: most of its corners are tens of metres away, where the
+// street's lie on facades 8-15 m from the camera; the road stays free.
+TEST(SynthHighway, MostCornersAreFarAndTheRoadIsFree) {
+  // 200 m of path: the land ends with it, so the frames looked at are far from its end.
+  const Trajectory path = MakeTrajectory(SceneKind::kHighway, TrajectoryKind::kWalk, 200, 10.0);
+  const Camera cam{718.856, 718.856, 607.1928, 185.2157, 1241, 376};
+  auto orb = cv::ORB::create(4000);
+  auto median_corner_depth = [&](const Scene& scene, std::size_t frame) {
+    const RenderedView view = Render(scene, cam, path[frame].T_w_c);
+    std::vector<cv::KeyPoint> keypoints;
+    orb->detect(ToGray(view.color), keypoints);
+    std::vector<float> z;
+    for (const auto& k : keypoints) {
+      const float d = view.depth.at<float>(static_cast<int>(k.pt.y), static_cast<int>(k.pt.x));
+      if (std::isfinite(d) && d > 0.0f) z.push_back(d);
+    }
+    EXPECT_GT(z.size(), 500u) << "frame " << frame;
+    std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
+    return z.empty() ? 0.0 : static_cast<double>(z[z.size() / 2]);
+  };
+  const Scene highway = BuildHighway(GroundPath(path), 1);
+  const Scene street = BuildStreet(GroundPath(path), 1);
+  for (std::size_t frame : {20u, 60u, 100u}) {
+    const double far = median_corner_depth(highway, frame);
+    const double near = median_corner_depth(street, frame);
+    std::printf("[ frame %zu ] median ORB corner depth: highway %.1f m, street %.1f m\n", frame, far,
+                near);
+    EXPECT_GT(far, 40.0);  // measured 58-90 m
+    EXPECT_GT(far, 3.0 * near);
+  }
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    const Ray ahead(path[i].T_w_c.translation(), path[i].T_w_c.linear().col(2));
+    EXPECT_LT(highway.Cast(ahead, 1e-6, 20.0).primitive, 0) << "frame " << i << ": road blocked";
+  }
+}
+
 }  // namespace
 }  // namespace dg::synth
