@@ -15,6 +15,7 @@
 #include <optional>
 #include <thread>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "app/ba_landmarks.h"
 #include "app/bounded_queue.h"
@@ -544,6 +545,17 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
     KeyframeId reference;                                  // newest keyframe
     std::map<std::int64_t, Pose> supplied_keyframe_poses;  // supplied mode: T_w_k = T_o_k
     std::size_t frames_in_grid = 0, keyframes_in_grid = 0;
+    // Landmarks the tracker created between keyframes (tracker.landmarks_every_frame), in their
+    // reference keyframe's frame, until a keyframe observes them: the BA learns a landmark from
+    // the request of the first keyframe that observes it. Dropped when the next two keyframes do
+    // not (the tracker has most likely forgotten it by then).
+    struct PendingLandmark {
+      LandmarkId id;
+      KeyframeId reference;
+      Eigen::Vector3d p_ref;
+      int keyframes_passed = 0;
+    };
+    std::vector<PendingLandmark> pending_landmarks;
 
     auto T_w_k = [&](KeyframeId k) {
       return s.use_store ? s.store->T_w_c(k) : T_o_k.at(k.value());
@@ -718,6 +730,21 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
           for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
             request.new_landmarks.emplace_back(l.id, T_w_o * l.p_w);
           }
+          if (!pending_landmarks.empty()) {
+            std::unordered_set<std::int64_t> observed;
+            for (const optimization::BaObservation& b : kf.observations) {
+              observed.insert(b.landmark.value());
+            }
+            std::vector<PendingLandmark> kept;
+            for (PendingLandmark& p : pending_landmarks) {
+              if (observed.count(p.id.value())) {
+                request.new_landmarks.emplace_back(p.id, T_w_k(p.reference) * p.p_ref);
+              } else if (++p.keyframes_passed < 2) {
+                kept.push_back(p);
+              }
+            }
+            pending_landmarks = std::move(kept);
+          }
           cv::Mat depth = t.depth.empty() ? cv::Mat() : t.depth.clone();
           if (!depth.empty()) filters.Apply(&depth, s.camera, T_w_c, &times);
           kf.images.depth = storable_depth(depth);
@@ -739,6 +766,12 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
         T_ref_c = T_o_k.at(reference.value()).inverse() * t.T_o_c;
         // Without BA the map pose is the odometry pose, taken as it is (as in the trajectory).
         if (s.use_store) T_w_c = T_w_k(reference) * T_ref_c;
+        if (s.use_store) {
+          const Pose T_ref_o = T_o_k.at(reference.value()).inverse();
+          for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
+            pending_landmarks.push_back({l.id, reference, T_ref_o * l.p_w});
+          }
+        }
       }
       s.records.push_back({frame.id, frame.t_ns, reference, T_ref_c, t.T_o_c});
       if (t.lost || t.depth.empty()) continue;

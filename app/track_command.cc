@@ -107,6 +107,8 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
       D("max_landmark_depth_baselines", &o->max_landmark_depth_baselines,
         "new landmarks up to this depth, in baselines"),
       B("update_landmarks", &o->update_landmarks, "average keyframe stereo into landmarks"),
+      B("landmarks_every_frame", &o->landmarks_every_frame,
+        "new landmarks from every frame's stereo, not only at keyframes"),
       D("rgbd_min_depth_m", &o->rgbd_min_depth_m, "RGB-D least depth, m"),
       D("rgbd_max_depth_m", &o->rgbd_max_depth_m, "RGB-D largest depth, m"),
       D("rgbd_virtual_baseline_m", &o->rgbd_virtual_baseline_m, "RGB-D virtual baseline, m"),

@@ -542,6 +542,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
     }
     const int created = create_landmarks(result.T_w_c, taken);
     make_keyframe(result.T_w_c, result.inliers + (ko.reference_counts_new ? created : 0));
+  } else if (options_.landmarks_every_frame) {
+    create_landmarks(result.T_w_c, taken);
   }
   s.map.Cull(fi);
 

@@ -86,6 +86,11 @@ struct TrackerOptions {
   /// On keyframes, average the stereo measurement of a matched landmark into its position
   /// (weighted by 1 / sigma_z^2, sigma_z = z^2 sigma_d / (f B)).
   bool update_landmarks = true;
+  /// New landmarks from every frame's untracked stereo points, not only at keyframes: the next
+  /// frames track against fresh, close points however far apart the keyframes are (a keyframe
+  /// is then what the map and the BA need, not what the tracker needs). Landmarks created between
+  /// keyframes are reported in TrackingResult::new_landmarks of their frame.
+  bool landmarks_every_frame = false;
   /// RGB-D: depth range used, metres, and the virtual baseline of the u_r residual.
   double rgbd_min_depth_m = 0.1;
   double rgbd_max_depth_m = 8.0;
