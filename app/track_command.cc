@@ -66,6 +66,8 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
         "sub-pixel SAD window half size, pixels (0 = off)"),
       I("stereo.refine_search_px", &o->stereo.refine_search_px, "sub-pixel search half range, px"),
       D("stereo.max_depth_m", &o->stereo.max_depth_m, "drop stereo points beyond, m (0 = keep)"),
+      D("stereo.disparity_offset_px", &o->stereo.disparity_offset_px,
+        "measured minus true disparity of the rig, px: subtracted from every match"),
       I("map.max_unseen_frames", &o->map.max_unseen_frames, "cull landmarks unseen this long"),
       D("map.min_found_ratio", &o->map.min_found_ratio, "cull when found / visible is below"),
       I("map.max_landmarks", &o->map.max_landmarks, "local map size bound"),

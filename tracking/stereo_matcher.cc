@@ -23,6 +23,8 @@ void StereoMatchOptions::Check() const {
   if (refine_search_px < 1) fail("stereo.refine_search_px", "must be >= 1");
   if (!(max_refine_shift_px > 0.0)) fail("stereo.max_refine_shift_px", "must be > 0");
   if (!(max_depth_m >= 0.0)) fail("stereo.max_depth_m", "must be >= 0");
+  if (!std::isfinite(disparity_offset_px) || std::abs(disparity_offset_px) > 10.0)
+    fail("stereo.disparity_offset_px", "must be within [-10, 10]");
 }
 
 double RefineRightColumn(const cv::Mat& left, const cv::Mat& right, double u_left, double v,
@@ -129,6 +131,7 @@ StereoPoints MatchStereo(const Features& lf, const Features& rf, const cv::Mat& 
       if (!std::isfinite(refined) || std::abs(refined - ur) > o.max_refine_shift_px) continue;
       ur = refined;
     }
+    ur += o.disparity_offset_px;
     const double d = kl.pt.x - ur;
     if (d < o.min_disparity_px || d > o.max_disparity_px) continue;
     const double z = rig.left.fx * rig.baseline_m / d;

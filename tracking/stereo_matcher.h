@@ -30,6 +30,12 @@ struct StereoMatchOptions {
   double max_refine_shift_px = 2.0;
   /// Points farther than this are dropped, metres (0 = keep all).
   double max_depth_m = 0.0;
+  /// Measured minus true disparity of the rectified pair, pixels: subtracted from every match
+  /// (and its right column moved by it). A rig whose rectification leaves the right image shifted
+  /// along the rows (a yaw error between the cameras of this many pixels over fx) has a
+  /// disparity error that is the same at every depth, so the depth error grows as z^2 and far
+  /// points bias the scale of the motion (docs/tracking.md "Far-field stereo").
+  double disparity_offset_px = 0.0;
 
   void Check() const;
 };
