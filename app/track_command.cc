@@ -9,6 +9,8 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "app/bench_tracking_command.h"
 #include "app/commands.h"
@@ -21,6 +23,7 @@
 #include "io/dataset_reader.h"
 #include "io/json_io.h"
 #include "io/trajectory_io.h"
+#include "tracking/disparity_offset.h"
 #include "tracking/tracker.h"
 
 namespace dg::cli {
@@ -214,6 +217,10 @@ int RunTrack(const TrackArgs& args) {
   Trajectory trajectory;
   std::size_t frames_read = 0, frames_tracked = 0, frames_lost = 0, observations = 0;
   std::vector<double> sigma_t_m;  // sqrt of the covariance trace, translation part
+  // Stereo tracks and the dataset's poses, for the disparity offset check against the poses.
+  std::unordered_map<std::int64_t, std::vector<tracking::TrackObservation>> tracks;
+  std::vector<Pose> supplied_poses;
+  bool all_posed = info.stereo.has_value();
   std::string csv = "frame,t_s,status,keyframe,features,stereo,matches,inliers,ransac,sigma_t_m\n";
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
@@ -232,6 +239,24 @@ int RunTrack(const TrackArgs& args) {
     }
     observations += r.observations.size();
     trajectory.Add(frame.t_ns, r.T_w_c);
+    all_posed = all_posed && frame.T_w_c.has_value();
+    if (all_posed) {
+      supplied_poses.push_back(*frame.T_w_c);
+      const auto fi = static_cast<std::int64_t>(i);
+      for (const tracking::Observation& o : r.observations)
+        tracks[o.landmark.value()].push_back({fi, o.u, o.v, o.u_right});
+      // The observation that created each new landmark (its stereo point in the keyframe).
+      std::unordered_set<std::int64_t> created;
+      for (const tracking::NewLandmark& n : r.new_landmarks) created.insert(n.id.value());
+      const tracking::KeyframeFeatures& kf = r.keyframe_features;
+      const double fb = info.camera.fx * info.stereo->baseline_m;
+      for (std::size_t k = 0; r.is_keyframe && k < kf.landmarks.size(); ++k) {
+        if (!kf.landmarks[k].valid() || !created.count(kf.landmarks[k].value())) continue;
+        if (!std::isfinite(kf.points_c[k].z())) continue;
+        const cv::Point2f& pt = kf.keypoints[k].pt;
+        tracks[kf.landmarks[k].value()].push_back({fi, pt.x, pt.y, pt.x - fb / kf.points_c[k].z()});
+      }
+    }
     double st = NAN;
     if (r.covariance_ok) {
       st = std::sqrt(r.covariance.bottomRightCorner<3, 3>().trace());
@@ -295,6 +320,32 @@ int RunTrack(const TrackArgs& args) {
       "timing_ms.total is Tracker::Track alone (reading the images is timing_ms.read)",
       "poses are T_w_c with the world = the first tracked camera (identity)",
       "landmarks counts every landmark created; landmarks_in_local_map those left at the end"};
+  if (all_posed && !supplied_poses.empty()) {
+    // The rig's disparity offset measured against the dataset's poses (docs/tracking.md
+    // "Far-field stereo"): what to add to stereo.disparity_offset_px.
+    const tracking::DisparityOffsetEstimate e = tracking::EstimateDisparityOffset(
+        tracks, supplied_poses,
+        {info.camera.fx, info.camera.fy, info.camera.cx, info.camera.cy, info.stereo->baseline_m},
+        tracking::DisparityOffsetOptions{});
+    const double applied = options.stereo.disparity_offset_px;
+    report["disparity_offset_vs_poses"] = {
+        {"ok", e.ok},
+        {"residual_px", e.offset_px},
+        {"applied_px", applied},
+        {"suggested_disparity_offset_px", applied + e.offset_px},
+        {"line_residual_px", e.line_offset_px},
+        {"line_slope", e.line_slope},
+        {"tracks", e.tracks},
+        {"samples", e.samples},
+        {"disparity_px_p10_p50_p90", {e.disparity_p10_px, e.disparity_p50_px, e.disparity_p90_px}}};
+    if (e.ok) {
+      std::printf(
+          "track: disparity offset against the dataset's poses: measured - predicted %+.3f px "
+          "(line: slope %.4f, offset %+.3f px; %zu samples of %zu tracks); "
+          "stereo.disparity_offset_px=%.3f would remove it\n",
+          e.offset_px, e.line_slope, e.line_offset_px, e.samples, e.tracks, applied + e.offset_px);
+    }
+  }
   report["config"] = config.Values();
   WriteJson(args.out + "/report.json", report);
 
