@@ -23,6 +23,11 @@ void KeyframeOptions::Check() const {
   if (!(max_rotation_deg >= 0.0)) fail("keyframe.max_rotation_deg", "must be >= 0");
   if (!(max_translation_depth_ratio >= 0.0))
     fail("keyframe.max_translation_depth_ratio", "must be >= 0");
+  if (min_tracked_close < 0) fail("keyframe.min_tracked_close", "must be >= 0");
+  if (min_new_close < 0) fail("keyframe.min_new_close", "must be >= 0");
+  if (!(close_depth_baselines > 0.0)) fail("keyframe.close_depth_baselines", "must be > 0");
+  if (!(translation_depth_quantile >= 0.0 && translation_depth_quantile <= 1.0))
+    fail("keyframe.translation_depth_quantile", "must be in [0, 1]");
 }
 
 void TrackerOptions::Check() const {
@@ -519,8 +524,20 @@ TrackingResult Tracker::Track(const Frame& frame) {
     for (const Eigen::Vector3d& p : sp.p_c)
       if (std::isfinite(p.z())) z.push_back(p.z());
     if (z.empty()) return false;
-    std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
-    return moved_m > ko.max_translation_depth_ratio * z[z.size() / 2];
+    const auto q = static_cast<std::size_t>(ko.translation_depth_quantile *
+                                            static_cast<double>(z.size() - 1));
+    std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(q), z.end());
+    return moved_m > ko.max_translation_depth_ratio * z[q];
+  };
+  auto few_close_tracked = [&] {
+    if (!stereo || ko.min_tracked_close <= 0) return false;
+    const double close_m = ko.close_depth_baselines * rig_->baseline_m;
+    int tracked = 0, untracked = 0;
+    for (std::size_t k = 0; k < left.size(); ++k) {
+      if (!(sp.p_c[k].z() < close_m)) continue;  // NaN (no stereo point) is not close
+      (taken[k] >= 0 ? tracked : untracked) += 1;
+    }
+    return tracked < ko.min_tracked_close && untracked > ko.min_new_close;
   };
   const bool need_keyframe = result.inliers < ko.min_tracked_ratio * s.kf_reference ||
                              result.inliers < ko.min_tracked ||
@@ -528,7 +545,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
                              (ko.max_translation_m > 0.0 && moved_m > ko.max_translation_m) ||
                              (ko.max_rotation_deg > 0.0 &&
                               RotationAngleRad(T_kf_c) * 180.0 / M_PI > ko.max_rotation_deg) ||
-                             too_far_for_depth();
+                             too_far_for_depth() || few_close_tracked();
   if (need_keyframe) {
     if (options_.update_landmarks) {
       for (std::size_t k = 0; k < left.size(); ++k) {

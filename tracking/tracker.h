@@ -41,6 +41,17 @@ struct KeyframeOptions {
   /// ... or when the translation since the last keyframe exceeds this share of the median depth
   /// of the frame's stereo points (parallax relative to the scene; 0 = off).
   double max_translation_depth_ratio = 0.1;
+  /// The quantile of the stereo depths that rule compares with (0.5 = the median).
+  double translation_depth_quantile = 0.5;
+  /// ... or (stereo) when fewer than `min_tracked_close` inliers are close, i.e. nearer than
+  /// `close_depth_baselines` baselines, while more than `min_new_close` close stereo points are
+  /// not tracked (ORB-SLAM2's rule; 0 = off). Close points carry the translation; far ones
+  /// mostly the rotation. Where most of the scene is far (a highway) the depth rule above spaces
+  /// keyframes by many metres while the few close points leave the view within a frame or two,
+  /// and the poses in between rest on far points alone.
+  int min_tracked_close = 0;
+  int min_new_close = 70;
+  double close_depth_baselines = 40.0;
 
   void Check() const;
 };

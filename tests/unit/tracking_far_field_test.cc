@@ -216,7 +216,45 @@ TEST(TrackerFarField, DumpObservations) {
   ASSERT_NE(fp, nullptr);
   std::fprintf(f, "frame,landmark,u,v,u_right\n");
   for (std::size_t i = 0; i < reader->Size(); ++i) {
-    const TrackingResult r = tracker.Track(reader->Read(i));
+    const Frame fr = reader->Read(i);
+    const TrackingResult r = tracker.Track(fr);
+    if (std::getenv("DG_FAR_RESID") && i > 0) {
+      static Pose G0inv = Pose::Identity();
+      if (i == 1) G0inv = reader->Read(0).T_w_c->inverse();
+      const Pose gt = G0inv * *fr.T_w_c;
+      std::unordered_map<std::int64_t, Eigen::Vector3d> lm;
+      for (const Landmark& l : tracker.map().landmarks()) lm[l.id.value()] = l.p_w;
+      const DatasetInfo& info = reader->Info();
+      auto resid = [&](const Pose& T_w_c, const Observation& o, double* eu, double* ev, double* er) {
+        const Eigen::Vector3d p = T_w_c.inverse() * lm[o.landmark.value()];
+        *eu = o.u - (info.camera.fx * p.x() / p.z() + info.camera.cx);
+        *ev = o.v - (info.camera.fy * p.y() / p.z() + info.camera.cy);
+        *er = o.u_right - (info.camera.fx * (p.x() - info.stereo->baseline_m) / p.z() + info.camera.cx);
+        return p.z();
+      };
+      double ce = 0, cg = 0;
+      int n = 0;
+      std::vector<std::pair<double, std::string>> worst;
+      for (const Observation& o : r.observations) {
+        if (!lm.count(o.landmark.value())) continue;
+        double a, b, c, a2, b2, c2;
+        const double z = resid(r.T_w_c, o, &a, &b, &c);
+        resid(gt, o, &a2, &b2, &c2);
+        if (!std::isfinite(c)) c = c2 = 0;
+        const double s = 1.0 / std::pow(1.2, o.octave);
+        ce += (a * a + b * b + c * c) * s * s;
+        cg += (a2 * a2 + b2 * b2 + c2 * c2) * s * s;
+        ++n;
+        char buf[200];
+        std::snprintf(buf, sizeof buf, "lm %lld z %.1f oct %d u %.0f v %.0f | est %+.2f %+.2f %+.2f | gt %+.2f %+.2f %+.2f",
+                      static_cast<long long>(o.landmark.value()), z, o.octave, o.u, o.v, a, b, c, a2, b2, c2);
+        worst.push_back({(a2 * a2 + b2 * b2 + c2 * c2) * s * s, buf});
+      }
+      std::sort(worst.begin(), worst.end(), [](auto& x, auto& y) { return x.first > y.first; });
+      std::printf("frame %zu inliers %d chi2 sum est %.1f gt %.1f (mean %.2f / %.2f); dt %.3f m\n", i, n, ce, cg,
+                  ce / n, cg / n, (r.T_w_c.translation() - gt.translation()).norm());
+      for (std::size_t k = 0; k < 5 && k < worst.size(); ++k) std::printf("   %s\n", worst[k].second.c_str());
+    }
     Tracks tracks;
     AddObservations(r, static_cast<std::int64_t>(i), fb, &tracks);
     for (const auto& [id, obs] : tracks)
