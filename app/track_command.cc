@@ -93,8 +93,6 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
         "new keyframe after this rotation, deg (0 = off)"),
       D("keyframe.max_translation_depth_ratio", &o->keyframe.max_translation_depth_ratio,
         "new keyframe after moving this share of the median depth (0 = off)"),
-      D("keyframe.translation_depth_quantile", &o->keyframe.translation_depth_quantile,
-        "the depth quantile of that rule (0.5 = median)"),
       I("keyframe.min_tracked_close", &o->keyframe.min_tracked_close,
         "new keyframe below this many close inliers (stereo; 0 = off)"),
       I("keyframe.min_new_close", &o->keyframe.min_new_close,

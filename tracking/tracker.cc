@@ -26,8 +26,6 @@ void KeyframeOptions::Check() const {
   if (min_tracked_close < 0) fail("keyframe.min_tracked_close", "must be >= 0");
   if (min_new_close < 0) fail("keyframe.min_new_close", "must be >= 0");
   if (!(close_depth_baselines > 0.0)) fail("keyframe.close_depth_baselines", "must be > 0");
-  if (!(translation_depth_quantile >= 0.0 && translation_depth_quantile <= 1.0))
-    fail("keyframe.translation_depth_quantile", "must be in [0, 1]");
 }
 
 void TrackerOptions::Check() const {
@@ -524,10 +522,8 @@ TrackingResult Tracker::Track(const Frame& frame) {
     for (const Eigen::Vector3d& p : sp.p_c)
       if (std::isfinite(p.z())) z.push_back(p.z());
     if (z.empty()) return false;
-    const auto q = static_cast<std::size_t>(ko.translation_depth_quantile *
-                                            static_cast<double>(z.size() - 1));
-    std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(q), z.end());
-    return moved_m > ko.max_translation_depth_ratio * z[q];
+    std::nth_element(z.begin(), z.begin() + z.size() / 2, z.end());
+    return moved_m > ko.max_translation_depth_ratio * z[z.size() / 2];
   };
   auto few_close_tracked = [&] {
     if (!stereo || ko.min_tracked_close <= 0) return false;

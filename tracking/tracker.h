@@ -41,8 +41,6 @@ struct KeyframeOptions {
   /// ... or when the translation since the last keyframe exceeds this share of the median depth
   /// of the frame's stereo points (parallax relative to the scene; 0 = off).
   double max_translation_depth_ratio = 0.1;
-  /// The quantile of the stereo depths that rule compares with (0.5 = the median).
-  double translation_depth_quantile = 0.5;
   /// ... or (stereo) when fewer than `min_tracked_close` inliers are close, i.e. nearer than
   /// `close_depth_baselines` baselines, while more than `min_new_close` close stereo points are
   /// not tracked (ORB-SLAM2's rule; 0 = off). Close points carry the translation; far ones
