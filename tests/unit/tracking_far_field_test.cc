@@ -19,6 +19,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "eval/trajectory_eval.h"
 #include "io/dataset_reader.h"
 #include "tests/support/synthetic_street.h"
 #include "tests/support/test_support.h"
@@ -122,15 +123,15 @@ TEST(DisparityOffset, FewTracksGiveNoEstimate) {
 struct ShiftedRun {
   double ratio_median = 0.0;  ///< per-frame |t_est| / |t_true|
   double length_ratio = 0.0;  ///< path length estimated / true
+  double ate_rmse_m = 0.0;    ///< after SE(3) alignment
+  double rpe_trans_m = 0.0;   ///< per frame
   DisparityOffsetEstimate estimate;
 };
 
 // Tracks `frames` frames; the right image moved by `shift_px` along the rows first (content to
 // the right: every disparity smaller by shift_px).
 ShiftedRun RunShifted(const DatasetReader& reader, std::size_t frames, double shift_px,
-                      double corrected_offset_px) {
-  TrackerOptions options;
-  options.stereo.disparity_offset_px = corrected_offset_px;
+                      const TrackerOptions& options) {
   const DatasetInfo& info = reader.Info();
   Tracker tracker(options, info.camera, info.stereo);
   const double fb = info.camera.fx * info.stereo->baseline_m;
@@ -166,7 +167,22 @@ ShiftedRun RunShifted(const DatasetReader& reader, std::size_t frames, double sh
   run.ratio_median = ratios[ratios.size() / 2];
   run.length_ratio = le / lt;
   run.estimate = EstimateDisparityOffset(tracks, truth, Pinhole(info), {});
+  Trajectory te, tt;
+  for (std::size_t i = 0; i < frames; ++i) {
+    te.Add(static_cast<TimeNs>(i), est[i]);
+    tt.Add(static_cast<TimeNs>(i), truth[i]);
+  }
+  const eval::TrajectoryErrors errors =
+      eval::EvaluateTrajectory(eval::AssociateByIndex(tt, te, false), eval::Alignment::kSe3);
+  run.ate_rmse_m = errors.ate_rmse_m;
+  run.rpe_trans_m = errors.rpe_trans_m;
   return run;
+}
+
+TrackerOptions WithOffset(double disparity_offset_px) {
+  TrackerOptions o;
+  o.stereo.disparity_offset_px = disparity_offset_px;
+  return o;
 }
 
 TEST(TrackerFarField, ShiftedRightImageBiasesTheStepsAndTheOffsetRemovesIt) {
@@ -176,9 +192,9 @@ TEST(TrackerFarField, ShiftedRightImageBiasesTheStepsAndTheOffsetRemovesIt) {
   ASSERT_TRUE(reader->Info().stereo.has_value());
   constexpr std::size_t kFrames = 16;
   constexpr double kShiftPx = 0.75;  // disparities 0.75 px too small
-  const ShiftedRun exact = RunShifted(*reader, kFrames, 0.0, 0.0);
-  const ShiftedRun biased = RunShifted(*reader, kFrames, kShiftPx, 0.0);
-  const ShiftedRun corrected = RunShifted(*reader, kFrames, kShiftPx, -kShiftPx);
+  const ShiftedRun exact = RunShifted(*reader, kFrames, 0.0, WithOffset(0.0));
+  const ShiftedRun biased = RunShifted(*reader, kFrames, kShiftPx, WithOffset(0.0));
+  const ShiftedRun corrected = RunShifted(*reader, kFrames, kShiftPx, WithOffset(-kShiftPx));
   std::printf("step ratio median / length ratio / offset estimate: exact %.4f / %.4f / %+.3f px, "
               "shifted %.4f / %.4f / %+.3f px, corrected %.4f / %.4f / %+.3f px\n",
               exact.ratio_median, exact.length_ratio, exact.estimate.offset_px,
@@ -199,6 +215,44 @@ TEST(TrackerFarField, ShiftedRightImageBiasesTheStepsAndTheOffsetRemovesIt) {
   EXPECT_NEAR(corrected.estimate.offset_px, 0.0, 0.1);
 }
 
+// KITTI 01 (highway, frames 0-25): the rig of its calibration measures disparities about 0.85 px
+// too small (configs/track_kitti_00-02.yaml), and its close points leave the view within a few
+// frames of the curve.
+TEST(TrackerFarField, KittiSequence01ScaleAndCloseKeyframes) {
+  DG_REQUIRE_DATA(path, "kitti-01-stereo-26");
+  const auto reader = OpenDataset(path);
+  ASSERT_TRUE(reader->Info().stereo.has_value());
+  const std::size_t n = reader->Size();
+  TrackerOptions offset_only = WithOffset(-0.85);
+  TrackerOptions fixed = offset_only;
+  fixed.keyframe.min_tracked_close = 70;
+  const ShiftedRun before = RunShifted(*reader, n, 0.0, TrackerOptions{});
+  const ShiftedRun offset = RunShifted(*reader, n, 0.0, offset_only);
+  const ShiftedRun after = RunShifted(*reader, n, 0.0, fixed);
+  std::printf("KITTI 01: step ratio median / ATE / RPE per frame / offset residual: defaults "
+              "%.4f / %.3f m / %.3f m / %+.3f px, offset %.4f / %.3f m / %.3f m / %+.3f px, "
+              "offset + close keyframes %.4f / %.3f m / %.3f m / %+.3f px\n",
+              before.ratio_median, before.ate_rmse_m, before.rpe_trans_m,
+              before.estimate.offset_px, offset.ratio_median, offset.ate_rmse_m,
+              offset.rpe_trans_m, offset.estimate.offset_px, after.ratio_median,
+              after.ate_rmse_m, after.rpe_trans_m, after.estimate.offset_px);
+  // Measured 1.083 / 0.90 m / 0.32 m / -0.84 px with the defaults.
+  EXPECT_GT(before.ratio_median, 1.05);
+  EXPECT_GT(before.length_ratio, 1.05);
+  ASSERT_TRUE(before.estimate.ok);
+  EXPECT_NEAR(before.estimate.offset_px, -0.85, 0.1);
+  // Measured 1.010 / 0.074 m / 0.017 m / -0.02 px with both.
+  EXPECT_NEAR(after.ratio_median, 1.0, 0.02);
+  EXPECT_NEAR(after.length_ratio, 1.0, 0.02);
+  EXPECT_LT(after.ate_rmse_m, 0.25);
+  ASSERT_TRUE(after.estimate.ok);
+  EXPECT_NEAR(after.estimate.offset_px, 0.0, 0.1);
+  // The close-point keyframes take out the frame-to-frame jumps of the offset alone (measured
+  // 0.096 m per frame without them).
+  EXPECT_LT(after.rpe_trans_m, 0.5 * offset.rpe_trans_m);
+  EXPECT_LT(after.rpe_trans_m, 0.04);
+}
+
 TEST(TrackerFarField, DumpObservations) {
   const char* seq = std::getenv("DG_FAR_SEQUENCE");
   const char* dump = std::getenv("DG_FAR_DUMP");
@@ -216,45 +270,7 @@ TEST(TrackerFarField, DumpObservations) {
   ASSERT_NE(fp, nullptr);
   std::fprintf(f, "frame,landmark,u,v,u_right\n");
   for (std::size_t i = 0; i < reader->Size(); ++i) {
-    const Frame fr = reader->Read(i);
-    const TrackingResult r = tracker.Track(fr);
-    if (std::getenv("DG_FAR_RESID") && i > 0) {
-      static Pose G0inv = Pose::Identity();
-      if (i == 1) G0inv = reader->Read(0).T_w_c->inverse();
-      const Pose gt = G0inv * *fr.T_w_c;
-      std::unordered_map<std::int64_t, Eigen::Vector3d> lm;
-      for (const Landmark& l : tracker.map().landmarks()) lm[l.id.value()] = l.p_w;
-      const DatasetInfo& info = reader->Info();
-      auto resid = [&](const Pose& T_w_c, const Observation& o, double* eu, double* ev, double* er) {
-        const Eigen::Vector3d p = T_w_c.inverse() * lm[o.landmark.value()];
-        *eu = o.u - (info.camera.fx * p.x() / p.z() + info.camera.cx);
-        *ev = o.v - (info.camera.fy * p.y() / p.z() + info.camera.cy);
-        *er = o.u_right - (info.camera.fx * (p.x() - info.stereo->baseline_m) / p.z() + info.camera.cx);
-        return p.z();
-      };
-      double ce = 0, cg = 0;
-      int n = 0;
-      std::vector<std::pair<double, std::string>> worst;
-      for (const Observation& o : r.observations) {
-        if (!lm.count(o.landmark.value())) continue;
-        double a, b, c, a2, b2, c2;
-        const double z = resid(r.T_w_c, o, &a, &b, &c);
-        resid(gt, o, &a2, &b2, &c2);
-        if (!std::isfinite(c)) c = c2 = 0;
-        const double s = 1.0 / std::pow(1.2, o.octave);
-        ce += (a * a + b * b + c * c) * s * s;
-        cg += (a2 * a2 + b2 * b2 + c2 * c2) * s * s;
-        ++n;
-        char buf[200];
-        std::snprintf(buf, sizeof buf, "lm %lld z %.1f oct %d u %.0f v %.0f | est %+.2f %+.2f %+.2f | gt %+.2f %+.2f %+.2f",
-                      static_cast<long long>(o.landmark.value()), z, o.octave, o.u, o.v, a, b, c, a2, b2, c2);
-        worst.push_back({(a2 * a2 + b2 * b2 + c2 * c2) * s * s, buf});
-      }
-      std::sort(worst.begin(), worst.end(), [](auto& x, auto& y) { return x.first > y.first; });
-      std::printf("frame %zu inliers %d chi2 sum est %.1f gt %.1f (mean %.2f / %.2f); dt %.3f m\n", i, n, ce, cg,
-                  ce / n, cg / n, (r.T_w_c.translation() - gt.translation()).norm());
-      for (std::size_t k = 0; k < 5 && k < worst.size(); ++k) std::printf("   %s\n", worst[k].second.c_str());
-    }
+    const TrackingResult r = tracker.Track(reader->Read(i));
     Tracks tracks;
     AddObservations(r, static_cast<std::int64_t>(i), fb, &tracks);
     for (const auto& [id, obs] : tracks)
