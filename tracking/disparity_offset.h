@@ -3,7 +3,8 @@
 // "Far-field stereo"). A rectified pair whose right image is shifted along the rows (a small yaw
 // between the cameras, a principal point off by a fraction of a pixel) measures every disparity
 // too small or too large by the same number of pixels. Depth z = fB / d then errs by z^2 / (fB)
-// times that offset: nothing at 5 m, several per cent at 50 m. The tracker cannot see it on its
+// times that offset: negligibly near the rig, in proportion to z far from it, so the far points
+// of a highway make every step too long or too short. The tracker cannot see it on its
 // own: on a nearly straight forward motion an offset of the inverse depth changes the left
 // bearings of a sequence about as little as a change of scale does, so the visual odometry
 // absorbs it into the length of its steps. Known poses (ground truth, or a calibration run) fix

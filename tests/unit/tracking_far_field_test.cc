@@ -94,7 +94,7 @@ TEST(DisparityOffset, RecoversAKnownOffsetFromExactPoses) {
         EstimateDisparityOffset(SyntheticTracks(offset, cam, &poses), poses, cam, {});
     ASSERT_TRUE(e.ok);
     EXPECT_GT(e.samples, 1000u);
-    // 0.3 px disparity noise over thousands of samples: the estimate within 0.03 px.
+    // Thousands of samples of 0.3 px disparity noise: the mean within a few hundredths.
     EXPECT_NEAR(e.offset_px, offset, 0.03) << offset;
     EXPECT_NEAR(e.line_offset_px, offset, 0.06) << offset;
     EXPECT_NEAR(e.line_slope, 1.0, 0.01) << offset;
@@ -215,9 +215,9 @@ TEST(TrackerFarField, ShiftedRightImageBiasesTheStepsAndTheOffsetRemovesIt) {
   EXPECT_NEAR(corrected.estimate.offset_px, 0.0, 0.1);
 }
 
-// KITTI 01 (highway, frames 0-25): the rig of its calibration measures disparities about 0.85 px
-// too small (configs/track_kitti_00-02.yaml), and its close points leave the view within a few
-// frames of the curve.
+// KITTI 01 (highway, frames 0-25): the rig of its calibration measures disparities too small
+// (configs/track_kitti_00-02.yaml has the offset), and its close points leave the view within a
+// few frames of the curve.
 TEST(TrackerFarField, KittiSequence01ScaleAndCloseKeyframes) {
   DG_REQUIRE_DATA(path, "kitti-01-stereo-26");
   const auto reader = OpenDataset(path);
@@ -236,19 +236,19 @@ TEST(TrackerFarField, KittiSequence01ScaleAndCloseKeyframes) {
               before.estimate.offset_px, offset.ratio_median, offset.ate_rmse_m,
               offset.rpe_trans_m, offset.estimate.offset_px, after.ratio_median,
               after.ate_rmse_m, after.rpe_trans_m, after.estimate.offset_px);
-  // Measured 1.083 / 0.90 m / 0.32 m / -0.84 px with the defaults.
+  // The defaults: every step too long, and the estimate finds the rig's offset.
   EXPECT_GT(before.ratio_median, 1.05);
   EXPECT_GT(before.length_ratio, 1.05);
   ASSERT_TRUE(before.estimate.ok);
   EXPECT_NEAR(before.estimate.offset_px, -0.85, 0.1);
-  // Measured 1.010 / 0.074 m / 0.017 m / -0.02 px with both.
+  // The offset and the close-point keyframes: the scale of the ground truth, nothing left to
+  // correct.
   EXPECT_NEAR(after.ratio_median, 1.0, 0.02);
   EXPECT_NEAR(after.length_ratio, 1.0, 0.02);
   EXPECT_LT(after.ate_rmse_m, 0.25);
   ASSERT_TRUE(after.estimate.ok);
   EXPECT_NEAR(after.estimate.offset_px, 0.0, 0.1);
-  // The close-point keyframes take out the frame-to-frame jumps of the offset alone (measured
-  // 0.096 m per frame without them).
+  // The close-point keyframes take out the frame-to-frame jumps of the offset alone.
   EXPECT_LT(after.rpe_trans_m, 0.5 * offset.rpe_trans_m);
   EXPECT_LT(after.rpe_trans_m, 0.04);
 }
