@@ -198,6 +198,8 @@ int RunRun(const RunArgs& args) {
   o.dense_stereo.lr_max_difference_px = config.GetDouble("dense_stereo.lr_max_difference_px");
   o.dense_stereo.speckle_window_px = config.GetInt("dense_stereo.speckle_window_px");
   o.dense_stereo.speckle_range_px = config.GetInt("dense_stereo.speckle_range_px");
+  // The rig's disparity offset is one calibration value for sparse and dense stereo.
+  o.dense_stereo.disparity_offset_px = o.tracker.stereo.disparity_offset_px;
   o.ba.enabled = config.GetBool("ba.enabled");
   o.ba.local.local_window_keyframes = config.GetInt("ba.local_window_keyframes");
   o.ba.local.max_iterations = config.GetInt("ba.local_max_iterations");

@@ -19,6 +19,8 @@ void DenseStereoOptions::Check() const {
     fail("dense.uniqueness_ratio", "must be 0..100");
   if (speckle_window_px < 0) fail("dense.speckle_window_px", "must be >= 0");
   if (speckle_range_px < 0) fail("dense.speckle_range_px", "must be >= 0");
+  if (!std::isfinite(disparity_offset_px) || std::abs(disparity_offset_px) > 10.0)
+    fail("dense.disparity_offset_px", "must be within [-10, 10]");
 }
 
 namespace {
@@ -78,13 +80,23 @@ cv::Mat ComputeDisparity(const cv::Mat& left_full, const cv::Mat& right_full,
       }
     }
   }
+  cv::Mat out = disp;
   if (o.downscale > 1) {
-    cv::Mat up;
-    cv::resize(disp, up, left_full.size(), 0, 0, cv::INTER_NEAREST);
-    up *= static_cast<double>(o.downscale);
-    return up;
+    cv::resize(disp, out, left_full.size(), 0, 0, cv::INTER_NEAREST);
+    out *= static_cast<double>(o.downscale);
   }
-  return disp;
+  if (o.disparity_offset_px != 0.0) {
+    const auto offset = static_cast<float>(o.disparity_offset_px);
+    for (int v = 0; v < out.rows; ++v) {
+      float* d = out.ptr<float>(v);
+      for (int u = 0; u < out.cols; ++u) {
+        if (!std::isfinite(d[u])) continue;
+        d[u] -= offset;
+        if (!(d[u] > 0.0f)) d[u] = NAN;
+      }
+    }
+  }
+  return out;
 }
 
 cv::Mat DisparityToDepth(const cv::Mat& disparity, const StereoRig& rig) {

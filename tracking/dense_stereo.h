@@ -28,6 +28,11 @@ struct DenseStereoOptions {
   /// `speckle_range_px` are removed (0 = off).
   int speckle_window_px = 100;
   int speckle_range_px = 2;
+  /// Measured minus true disparity of the rig, pixels (full resolution): subtracted from every
+  /// valid disparity; one that falls to 0 or below becomes invalid. The same calibration value as
+  /// StereoMatchOptions::disparity_offset_px: a constant disparity error makes depth wrong by
+  /// z^2 / (fB) times it, which the far half of a fused map would keep.
+  double disparity_offset_px = 0.0;
 
   void Check() const;
 };

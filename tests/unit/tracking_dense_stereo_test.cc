@@ -3,12 +3,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include <vector>
 
 #include "tests/support/test_support.h"
 #include "tracking/dense_stereo.h"
@@ -93,6 +95,44 @@ TEST(DenseStereo, PlaneOfKnownDisparityAndDepth) {
     EXPECT_GT(valid, 0.8 * 180 * 230) << downscale;
     EXPECT_GT(good, 0.97 * valid) << downscale;
   }
+}
+
+// A right image shifted by one more pixel measures every disparity 1 px too large: the depth of
+// the plane is 5 % short until disparity_offset_px takes the pixel off.
+TEST(DenseStereo, DisparityOffsetCorrectsAShiftedRightImage) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> grey(0, 255);
+  cv::Mat base(200, 330, CV_8UC1);
+  for (int v = 0; v < base.rows; ++v)
+    for (int u = 0; u < base.cols; ++u) base.at<unsigned char>(v, u) = grey(rng);
+  cv::GaussianBlur(base, base, cv::Size(3, 3), 0.7);
+  const int d = 20;
+  const cv::Mat left = base(cv::Rect(0, 0, 300, 200)).clone();
+  const cv::Mat right = base(cv::Rect(d + 1, 0, 300, 200)).clone();
+  StereoRig rig;
+  rig.left = {400, 400, 150, 100, 300, 200};
+  rig.right = rig.left;
+  rig.baseline_m = 0.1;
+  auto median_depth = [&](double offset_px) {
+    DenseStereoOptions o;
+    o.max_disparity_px = 48;
+    o.disparity_offset_px = offset_px;
+    const cv::Mat depth = DisparityToDepth(ComputeDisparity(left, right, o), rig);
+    std::vector<float> z;
+    for (int v = 10; v < 190; ++v)
+      for (int u = 60; u < 290; ++u)
+        if (std::isfinite(depth.at<float>(v, u))) z.push_back(depth.at<float>(v, u));
+    EXPECT_GT(z.size(), 0.8 * 180 * 230);
+    std::nth_element(z.begin(), z.begin() + static_cast<std::ptrdiff_t>(z.size() / 2), z.end());
+    return z.empty() ? 0.0 : static_cast<double>(z[z.size() / 2]);
+  };
+  const double truth = 400 * 0.1 / d;  // 2 m
+  EXPECT_NEAR(median_depth(0.0), 400 * 0.1 / (d + 1), 0.01);
+  EXPECT_NEAR(median_depth(1.0), truth, 0.01);
+  DenseStereoOptions bad;
+  bad.disparity_offset_px = NAN;
+  EXPECT_NE(test::InputErrorMessage([&] { bad.Check(); }).find("dense.disparity_offset_px"),
+            std::string::npos);
 }
 
 TEST(DenseStereo, KittiPairCostIsReported) {
