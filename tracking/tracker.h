@@ -46,9 +46,10 @@ struct KeyframeOptions {
   /// not tracked (ORB-SLAM2's rule; 0 = off). Close points carry the translation; far ones
   /// mostly the rotation. Where most of the scene is far (a highway) the depth rule above spaces
   /// keyframes by many metres while the few close points leave the view within a frame or two,
-  /// and the poses in between rest on far points alone.
+  /// and the poses in between rest on far points alone. ORB-SLAM2 asks for 70 new close points;
+  /// a plain road offers fewer than that, and the rule must fire there most of all.
   int min_tracked_close = 0;
-  int min_new_close = 70;
+  int min_new_close = 20;
   double close_depth_baselines = 40.0;
 
   void Check() const;
