@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """Step lengths of an estimated trajectory against the ground truth (docs/tracking.md
-"Far-field stereo"): per pair of consecutive frames |t_est| / |t_gt|, its median, and the path
-length ratio. Both files in KITTI format (12 numbers a line, or a timestamp and 12), paired by
+"Far-field stereo"): per pair of consecutive frames |t_est| / |t_gt|, its median, the ratio of
+the path lengths (sums of the steps: frame-to-frame noise lengthens it) and of the end
+distances (the last pose's distance from the first). Both files in KITTI format (12 numbers a line, or a timestamp and 12), paired by
 line. usage: step_ratio.py GT EST [--all]"""
 import sys
 
@@ -32,8 +33,11 @@ def main():
     dg = np.array([np.linalg.norm(gt[i][:3, 3] - gt[i - 1][:3, 3]) for i in range(1, n)])
     de = np.array([np.linalg.norm(est[i][:3, 3] - est[i - 1][:3, 3]) for i in range(1, n)])
     r = de / dg
+    end = np.linalg.norm(est[n - 1][:3, 3] - est[0][:3, 3]) / np.linalg.norm(
+        gt[n - 1][:3, 3] - gt[0][:3, 3])
     print(f"pairs {n}  path {dg.sum():.2f} m  step ratio median {np.median(r):.4f} "
-          f"(min {r.min():.3f}, max {r.max():.3f})  length ratio {de.sum() / dg.sum():.4f}")
+          f"(min {r.min():.3f}, max {r.max():.3f})  path length ratio {de.sum() / dg.sum():.4f}  "
+          f"end distance ratio {end:.4f}")
     if "--all" in sys.argv:
         print(" ".join(f"{x:.3f}" for x in r))
 
