@@ -34,14 +34,14 @@ bool Triangulate(const std::vector<const TrackObservation*>& obs, const std::vec
                  const optimization::PinholeParams& cam, Triangulated* out) {
   Eigen::MatrixXd A(2 * obs.size(), 4);
   for (std::size_t i = 0; i < obs.size(); ++i) {
-    const Eigen::Matrix<double, 3, 4> P = T_c_w[static_cast<std::size_t>(obs[i]->frame)]
-                                              .matrix()
-                                              .topRows<3>();
+    const Eigen::Matrix<double, 3, 4> P =
+        T_c_w[static_cast<std::size_t>(obs[i]->frame)].matrix().topRows<3>();
     const double a = (obs[i]->u - cam.cx) / cam.fx, b = (obs[i]->v - cam.cy) / cam.fy;
     A.row(2 * i) = P.row(0) - a * P.row(2);
     A.row(2 * i + 1) = P.row(1) - b * P.row(2);
   }
-  const Eigen::Vector4d h = Eigen::JacobiSVD<Eigen::MatrixXd>(A, Eigen::ComputeFullV).matrixV().col(3);
+  const Eigen::Vector4d h =
+      Eigen::JacobiSVD<Eigen::MatrixXd>(A, Eigen::ComputeFullV).matrixV().col(3);
   if (!(std::abs(h[3]) > 1e-12)) return false;
   Eigen::Vector3d X = h.head<3>() / h[3];
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
@@ -58,8 +58,7 @@ bool Triangulate(const std::vector<const TrackObservation*>& obs, const std::vec
       const Eigen::Vector2d r(o->u - (cam.fx * p.x() * iz + cam.cx),
                               o->v - (cam.fy * p.y() * iz + cam.cy));
       Eigen::Matrix<double, 2, 3> J;
-      J << cam.fx * iz, 0.0, -cam.fx * p.x() * iz * iz, 0.0, cam.fy * iz,
-          -cam.fy * p.y() * iz * iz;
+      J << cam.fx * iz, 0.0, -cam.fx * p.x() * iz * iz, 0.0, cam.fy * iz, -cam.fy * p.y() * iz * iz;
       const Eigen::Matrix<double, 2, 3> Jw = J * T.linear();
       H += Jw.transpose() * Jw;
       g += Jw.transpose() * r;
@@ -160,7 +159,9 @@ DisparityOffsetEstimate EstimateDisparityOffset(
   out.line_offset_px = b;
   std::vector<double> d = predicted;
   std::sort(d.begin(), d.end());
-  auto at = [&](double q) { return d[static_cast<std::size_t>(q * static_cast<double>(d.size() - 1))]; };
+  auto at = [&](double q) {
+    return d[static_cast<std::size_t>(q * static_cast<double>(d.size() - 1))];
+  };
   out.disparity_p10_px = at(0.1);
   out.disparity_p50_px = at(0.5);
   out.disparity_p90_px = at(0.9);

@@ -11,13 +11,12 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <string>
 #include <unordered_map>
 #include <unordered_set>
 #include <vector>
-
-#include <opencv2/imgproc.hpp>
 
 #include "eval/trajectory_eval.h"
 #include "io/dataset_reader.h"
@@ -44,13 +43,13 @@ void AddObservations(const TrackingResult& r, std::int64_t frame, double fb, Tra
     if (!kf.landmarks[k].valid() || !created.count(kf.landmarks[k].value())) continue;
     if (!std::isfinite(kf.points_c[k].z())) continue;
     const cv::Point2f& pt = kf.keypoints[k].pt;
-    (*tracks)[kf.landmarks[k].value()].push_back({frame, pt.x, pt.y, pt.x - fb / kf.points_c[k].z()});
+    (*tracks)[kf.landmarks[k].value()].push_back(
+        {frame, pt.x, pt.y, pt.x - fb / kf.points_c[k].z()});
   }
 }
 
 optimization::PinholeParams Pinhole(const DatasetInfo& info) {
-  return {info.camera.fx, info.camera.fy, info.camera.cx, info.camera.cy,
-          info.stereo->baseline_m};
+  return {info.camera.fx, info.camera.fy, info.camera.cx, info.camera.cy, info.stereo->baseline_m};
 }
 
 // --- EstimateDisparityOffset on exact geometry ---------------------------------------------
@@ -72,8 +71,8 @@ Tracks SyntheticTracks(double offset_px, const optimization::PinholeParams& cam,
   Tracks tracks;
   for (int id = 0; id < 600; ++id) {
     const int first = id % 12;
-    const Eigen::Vector3d p_w = (*T_w_c)[static_cast<std::size_t>(first)] *
-                                Eigen::Vector3d(x(rng), y(rng), z(rng));
+    const Eigen::Vector3d p_w =
+        (*T_w_c)[static_cast<std::size_t>(first)] * Eigen::Vector3d(x(rng), y(rng), z(rng));
     for (int f = first; f < first + 8; ++f) {
       const Eigen::Vector3d p = (*T_w_c)[static_cast<std::size_t>(f)].inverse() * p_w;
       if (p.z() < 2.0) continue;
@@ -113,8 +112,9 @@ TEST(DisparityOffset, FewTracksGiveNoEstimate) {
   EXPECT_FALSE(EstimateDisparityOffset(tracks, poses, cam, {}).ok);
   DisparityOffsetOptions bad;
   bad.min_track_frames = 1;
-  EXPECT_NE(test::InputErrorMessage([&] { EstimateDisparityOffset(tracks, poses, cam, bad); })
-                .find("disparity_offset.min_track_frames"),
+  EXPECT_NE(test::InputErrorMessage([&] {
+              EstimateDisparityOffset(tracks, poses, cam, bad);
+            }).find("disparity_offset.min_track_frames"),
             std::string::npos);
 }
 
@@ -195,11 +195,12 @@ TEST(TrackerFarField, ShiftedRightImageBiasesTheStepsAndTheOffsetRemovesIt) {
   const ShiftedRun exact = RunShifted(*reader, kFrames, 0.0, WithOffset(0.0));
   const ShiftedRun biased = RunShifted(*reader, kFrames, kShiftPx, WithOffset(0.0));
   const ShiftedRun corrected = RunShifted(*reader, kFrames, kShiftPx, WithOffset(-kShiftPx));
-  std::printf("step ratio median / length ratio / offset estimate: exact %.4f / %.4f / %+.3f px, "
-              "shifted %.4f / %.4f / %+.3f px, corrected %.4f / %.4f / %+.3f px\n",
-              exact.ratio_median, exact.length_ratio, exact.estimate.offset_px,
-              biased.ratio_median, biased.length_ratio, biased.estimate.offset_px,
-              corrected.ratio_median, corrected.length_ratio, corrected.estimate.offset_px);
+  std::printf(
+      "step ratio median / length ratio / offset estimate: exact %.4f / %.4f / %+.3f px, "
+      "shifted %.4f / %.4f / %+.3f px, corrected %.4f / %.4f / %+.3f px\n",
+      exact.ratio_median, exact.length_ratio, exact.estimate.offset_px, biased.ratio_median,
+      biased.length_ratio, biased.estimate.offset_px, corrected.ratio_median,
+      corrected.length_ratio, corrected.estimate.offset_px);
   // The shift makes every step too long (the depths too large, more so far away) ...
   EXPECT_GT(biased.length_ratio, 1.03);
   EXPECT_GT(biased.ratio_median, 1.03);
@@ -229,13 +230,13 @@ TEST(TrackerFarField, KittiSequence01ScaleAndCloseKeyframes) {
   const ShiftedRun before = RunShifted(*reader, n, 0.0, TrackerOptions{});
   const ShiftedRun offset = RunShifted(*reader, n, 0.0, offset_only);
   const ShiftedRun after = RunShifted(*reader, n, 0.0, fixed);
-  std::printf("KITTI 01: step ratio median / ATE / RPE per frame / offset residual: defaults "
-              "%.4f / %.3f m / %.3f m / %+.3f px, offset %.4f / %.3f m / %.3f m / %+.3f px, "
-              "offset + close keyframes %.4f / %.3f m / %.3f m / %+.3f px\n",
-              before.ratio_median, before.ate_rmse_m, before.rpe_trans_m,
-              before.estimate.offset_px, offset.ratio_median, offset.ate_rmse_m,
-              offset.rpe_trans_m, offset.estimate.offset_px, after.ratio_median,
-              after.ate_rmse_m, after.rpe_trans_m, after.estimate.offset_px);
+  std::printf(
+      "KITTI 01: step ratio median / ATE / RPE per frame / offset residual: defaults "
+      "%.4f / %.3f m / %.3f m / %+.3f px, offset %.4f / %.3f m / %.3f m / %+.3f px, "
+      "offset + close keyframes %.4f / %.3f m / %.3f m / %+.3f px\n",
+      before.ratio_median, before.ate_rmse_m, before.rpe_trans_m, before.estimate.offset_px,
+      offset.ratio_median, offset.ate_rmse_m, offset.rpe_trans_m, offset.estimate.offset_px,
+      after.ratio_median, after.ate_rmse_m, after.rpe_trans_m, after.estimate.offset_px);
   // The defaults: every step too long, and the estimate finds the rig's offset.
   EXPECT_GT(before.ratio_median, 1.05);
   EXPECT_GT(before.length_ratio, 1.05);
@@ -261,7 +262,8 @@ TEST(TrackerFarField, DumpObservations) {
   TrackerOptions options;
   if (const char* h = std::getenv("DG_FAR_REFINE_HALF"))
     options.stereo.refine_window_half_px = std::atoi(h);
-  if (const char* o = std::getenv("DG_FAR_OFFSET")) options.stereo.disparity_offset_px = std::atof(o);
+  if (const char* o = std::getenv("DG_FAR_OFFSET"))
+    options.stereo.disparity_offset_px = std::atof(o);
   Tracker tracker(options, reader->Info().camera, reader->Info().stereo);
   const double fb = reader->Info().camera.fx * reader->Info().stereo->baseline_m;
   FILE* f = std::fopen((std::string(dump) + "/obs.csv").c_str(), "w");
@@ -279,7 +281,8 @@ TEST(TrackerFarField, DumpObservations) {
                      o.u_right);
     const Eigen::Matrix<double, 3, 4> m = r.T_w_c.matrix().topRows<3>();
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 4; ++b) std::fprintf(fp, "%.9g%c", m(a, b), a == 2 && b == 3 ? '\n' : ' ');
+      for (int b = 0; b < 4; ++b)
+        std::fprintf(fp, "%.9g%c", m(a, b), a == 2 && b == 3 ? '\n' : ' ');
   }
   std::fclose(f);
   std::fclose(fp);
