@@ -9,6 +9,8 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "app/bench_tracking_command.h"
 #include "app/commands.h"
@@ -21,6 +23,7 @@
 #include "io/dataset_reader.h"
 #include "io/json_io.h"
 #include "io/trajectory_io.h"
+#include "tracking/disparity_offset.h"
 #include "tracking/tracker.h"
 
 namespace dg::cli {
@@ -66,6 +69,8 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
         "sub-pixel SAD window half size, pixels (0 = off)"),
       I("stereo.refine_search_px", &o->stereo.refine_search_px, "sub-pixel search half range, px"),
       D("stereo.max_depth_m", &o->stereo.max_depth_m, "drop stereo points beyond, m (0 = keep)"),
+      D("stereo.disparity_offset_px", &o->stereo.disparity_offset_px,
+        "measured minus true disparity of the rig, px: subtracted from every match"),
       I("map.max_unseen_frames", &o->map.max_unseen_frames, "cull landmarks unseen this long"),
       D("map.min_found_ratio", &o->map.min_found_ratio, "cull when found / visible is below"),
       I("map.max_landmarks", &o->map.max_landmarks, "local map size bound"),
@@ -88,6 +93,12 @@ std::vector<Binding> Bindings(tracking::TrackerOptions* o) {
         "new keyframe after this rotation, deg (0 = off)"),
       D("keyframe.max_translation_depth_ratio", &o->keyframe.max_translation_depth_ratio,
         "new keyframe after moving this share of the median depth (0 = off)"),
+      I("keyframe.min_tracked_close", &o->keyframe.min_tracked_close,
+        "new keyframe below this many close inliers (stereo; 0 = off)"),
+      I("keyframe.min_new_close", &o->keyframe.min_new_close,
+        "... when more close stereo points than this are untracked"),
+      D("keyframe.close_depth_baselines", &o->keyframe.close_depth_baselines,
+        "close = nearer than this many baselines"),
       D("search_radius_px", &o->search_radius_px, "projection search radius, pixels"),
       D("wide_search_factor", &o->wide_search_factor, "radius factor of the retry"),
       I("min_matches", &o->min_matches, "fewer matches: retry wide, then by descriptor"),
@@ -214,6 +225,10 @@ int RunTrack(const TrackArgs& args) {
   Trajectory trajectory;
   std::size_t frames_read = 0, frames_tracked = 0, frames_lost = 0, observations = 0;
   std::vector<double> sigma_t_m;  // sqrt of the covariance trace, translation part
+  // Stereo tracks and the dataset's poses, for the disparity offset check against the poses.
+  std::unordered_map<std::int64_t, std::vector<tracking::TrackObservation>> tracks;
+  std::vector<Pose> supplied_poses;
+  bool all_posed = info.stereo.has_value();
   std::string csv = "frame,t_s,status,keyframe,features,stereo,matches,inliers,ransac,sigma_t_m\n";
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
@@ -232,6 +247,24 @@ int RunTrack(const TrackArgs& args) {
     }
     observations += r.observations.size();
     trajectory.Add(frame.t_ns, r.T_w_c);
+    all_posed = all_posed && frame.T_w_c.has_value();
+    if (all_posed) {
+      supplied_poses.push_back(*frame.T_w_c);
+      const auto fi = static_cast<std::int64_t>(i);
+      for (const tracking::Observation& o : r.observations)
+        tracks[o.landmark.value()].push_back({fi, o.u, o.v, o.u_right});
+      // The observation that created each new landmark (its stereo point in the keyframe).
+      std::unordered_set<std::int64_t> created;
+      for (const tracking::NewLandmark& n : r.new_landmarks) created.insert(n.id.value());
+      const tracking::KeyframeFeatures& kf = r.keyframe_features;
+      const double fb = info.camera.fx * info.stereo->baseline_m;
+      for (std::size_t k = 0; r.is_keyframe && k < kf.landmarks.size(); ++k) {
+        if (!kf.landmarks[k].valid() || !created.count(kf.landmarks[k].value())) continue;
+        if (!std::isfinite(kf.points_c[k].z())) continue;
+        const cv::Point2f& pt = kf.keypoints[k].pt;
+        tracks[kf.landmarks[k].value()].push_back({fi, pt.x, pt.y, pt.x - fb / kf.points_c[k].z()});
+      }
+    }
     double st = NAN;
     if (r.covariance_ok) {
       st = std::sqrt(r.covariance.bottomRightCorner<3, 3>().trace());
@@ -295,6 +328,32 @@ int RunTrack(const TrackArgs& args) {
       "timing_ms.total is Tracker::Track alone (reading the images is timing_ms.read)",
       "poses are T_w_c with the world = the first tracked camera (identity)",
       "landmarks counts every landmark created; landmarks_in_local_map those left at the end"};
+  if (all_posed && !supplied_poses.empty()) {
+    // The rig's disparity offset measured against the dataset's poses (docs/tracking.md
+    // "Far-field stereo"): what to add to stereo.disparity_offset_px.
+    const tracking::DisparityOffsetEstimate e = tracking::EstimateDisparityOffset(
+        tracks, supplied_poses,
+        {info.camera.fx, info.camera.fy, info.camera.cx, info.camera.cy, info.stereo->baseline_m},
+        tracking::DisparityOffsetOptions{});
+    const double applied = options.stereo.disparity_offset_px;
+    report["disparity_offset_vs_poses"] = {
+        {"ok", e.ok},
+        {"residual_px", e.offset_px},
+        {"applied_px", applied},
+        {"suggested_disparity_offset_px", applied + e.offset_px},
+        {"line_residual_px", e.line_offset_px},
+        {"line_slope", e.line_slope},
+        {"tracks", e.tracks},
+        {"samples", e.samples},
+        {"disparity_px_p10_p50_p90", {e.disparity_p10_px, e.disparity_p50_px, e.disparity_p90_px}}};
+    if (e.ok) {
+      std::printf(
+          "track: disparity offset against the dataset's poses: measured - predicted %+.3f px "
+          "(line: slope %.4f, offset %+.3f px; %zu samples of %zu tracks); "
+          "stereo.disparity_offset_px=%.3f would remove it\n",
+          e.offset_px, e.line_slope, e.line_offset_px, e.samples, e.tracks, applied + e.offset_px);
+    }
+  }
   report["config"] = config.Values();
   WriteJson(args.out + "/report.json", report);
 
