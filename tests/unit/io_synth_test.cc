@@ -492,7 +492,7 @@ TEST(SynthHighway, MostCornersAreFarAndTheRoadIsFree) {
     const double near = median_corner_depth(street, frame);
     std::printf("[ frame %zu ] median ORB corner depth: highway %.1f m, street %.1f m\n", frame, far,
                 near);
-    EXPECT_GT(far, 40.0);  // measured 58-90 m
+    EXPECT_GT(far, 40.0);
     EXPECT_GT(far, 3.0 * near);
   }
   for (std::size_t i = 0; i < path.size(); ++i) {

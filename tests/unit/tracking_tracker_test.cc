@@ -71,6 +71,33 @@ TEST(Tracker, SyntheticStreetHasSmallDrift) {
   EXPECT_LT(s.keyframes, 20);
 }
 
+// landmarks_every_frame: with keyframes far apart (no depth rule, every 10th frame at most) the
+// tracker without it tracks against ever older landmarks between keyframes and drifts; with new
+// landmarks from every frame it tracks as well as with a keyframe on most frames.
+TEST(Tracker, LandmarksFromEveryFrameKeepSparseKeyframesAccurate) {
+  test::TempDir dir;
+  test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
+  const auto reader = OpenDataset(dir.path());
+  TrackerOptions sparse;
+  sparse.keyframe.max_translation_depth_ratio = 0.0;
+  TrackerOptions every = sparse;
+  every.landmarks_every_frame = true;
+  const RunSummary dense = RunTracker(*reader, 30);
+  const RunSummary without = RunTracker(*reader, 30, sparse);
+  const RunSummary with = RunTracker(*reader, 30, every);
+  std::printf(
+      "[ keyframes / ATE / RPE ] default %d / %.4f m / %.4f; sparse %d / %.4f m / %.4f; sparse "
+      "with landmarks every frame %d / %.4f m / %.4f\n",
+      dense.keyframes, dense.errors.ate_rmse_m, dense.errors.rpe_trans_per_m, without.keyframes,
+      without.errors.ate_rmse_m, without.errors.rpe_trans_per_m, with.keyframes,
+      with.errors.ate_rmse_m, with.errors.rpe_trans_per_m);
+  EXPECT_EQ(with.lost, 0);
+  EXPECT_LT(2 * with.keyframes, dense.keyframes);
+  EXPECT_LT(with.errors.ate_rmse_m, 0.6 * without.errors.ate_rmse_m);
+  EXPECT_LT(with.errors.ate_rmse_m, 1.3 * dense.errors.ate_rmse_m);
+  EXPECT_LT(with.errors.rpe_trans_per_m, 0.02);
+}
+
 // CorrectLandmarks (what the pipeline does with each usable BA): moving the local map moves the
 // next poses with it. (1) Every landmark moved by a known rigid transform D after frame 12: the
 // later poses are D times those of an uncorrected run. (2) The map moved by the drift at frame
