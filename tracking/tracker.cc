@@ -497,10 +497,15 @@ TrackingResult Tracker::Track(const Frame& frame) {
     ++l.visible;
   }
   std::vector<int> taken(left.size(), -1);
+  // Inliers on landmarks that existed at the last keyframe: what the tracked-ratio rule compares
+  // with the keyframe's own (landmarks created since, with landmarks_every_frame, say nothing of
+  // how much the view still shares with the keyframe).
+  int inliers_since_keyframe = 0;
   for (std::size_t i = 0; i < corrs.size(); ++i) {
     if (!refined.inlier[i]) continue;
     const auto k = static_cast<std::size_t>(match_kp[i]);
     Landmark& l = lms[static_cast<std::size_t>(kp_to_lm[k])];
+    if (l.created_frame <= s.last_kf_frame) ++inliers_since_keyframe;
     ++l.found;
     l.last_seen_frame = fi;
     std::memcpy(l.descriptor.data(), left.descriptors.ptr<unsigned char>(static_cast<int>(k)), 32);
@@ -535,7 +540,7 @@ TrackingResult Tracker::Track(const Frame& frame) {
     }
     return tracked < ko.min_tracked_close && untracked > ko.min_new_close;
   };
-  const bool need_keyframe = result.inliers < ko.min_tracked_ratio * s.kf_reference ||
+  const bool need_keyframe = inliers_since_keyframe < ko.min_tracked_ratio * s.kf_reference ||
                              result.inliers < ko.min_tracked ||
                              fi - s.last_kf_frame >= ko.max_frames ||
                              (ko.max_translation_m > 0.0 && moved_m > ko.max_translation_m) ||

@@ -71,9 +71,10 @@ TEST(Tracker, SyntheticStreetHasSmallDrift) {
   EXPECT_LT(s.keyframes, 20);
 }
 
-// landmarks_every_frame: with keyframes far apart (no depth rule, every 10th frame at most) the
-// tracker without it tracks against ever older landmarks between keyframes and drifts; with new
-// landmarks from every frame it tracks as well as with a keyframe on most frames.
+// landmarks_every_frame: without the depth rule, keyframes come when the view shares too little
+// with the last keyframe. Without new landmarks between them the tracker tracks against ever
+// older landmarks and drifts; with new landmarks from every frame it tracks as well as with the
+// default's denser keyframes.
 TEST(Tracker, LandmarksFromEveryFrameKeepSparseKeyframesAccurate) {
   test::TempDir dir;
   test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
@@ -92,7 +93,7 @@ TEST(Tracker, LandmarksFromEveryFrameKeepSparseKeyframesAccurate) {
       without.errors.ate_rmse_m, without.errors.rpe_trans_per_m, with.keyframes,
       with.errors.ate_rmse_m, with.errors.rpe_trans_per_m);
   EXPECT_EQ(with.lost, 0);
-  EXPECT_LT(2 * with.keyframes, dense.keyframes);
+  EXPECT_LT(with.keyframes, dense.keyframes);
   EXPECT_LT(with.errors.ate_rmse_m, 0.6 * without.errors.ate_rmse_m);
   EXPECT_LT(with.errors.ate_rmse_m, 1.3 * dense.errors.ate_rmse_m);
   EXPECT_LT(with.errors.rpe_trans_per_m, 0.02);
