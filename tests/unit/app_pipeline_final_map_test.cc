@@ -73,12 +73,11 @@ FinalMapRun RunStreet(const std::string& dir, const std::string& integrator, boo
   return run;
 }
 
-TEST(PipelineFinalMap, WeightedEqualsTheFusionOfEveryFrameAtItsFinalPose) {
-  test::TempDir dir;
-  test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
-  const FinalMapRun run = RunStreet(dir.path(), "weighted", /*at_end=*/true);
+// Only the final refresh ran, and the final grid equals the fresh fusion at the final poses to the
+// last bit, while the same frames at the odometry poses differ (so the comparison sees the BA).
+void ExpectTheMapOfTheFinalPoses(const FinalMapRun& run) {
   const PipelineCounters& c = run.counters;
-  EXPECT_EQ(c.refreshes, 1u);  // the final one only
+  EXPECT_EQ(c.refreshes, 1u);
   EXPECT_EQ(c.frames_in_final_grid, c.frames_read);
   EXPECT_EQ(run.difference.frames, c.frames_read);
   EXPECT_EQ(run.difference.max_shift_voxels, 0.0);
@@ -89,24 +88,20 @@ TEST(PipelineFinalMap, WeightedEqualsTheFusionOfEveryFrameAtItsFinalPose) {
   EXPECT_LE(d.max_abs_tsdf, 1e-6);
   EXPECT_LE(d.max_rel_weight, 1e-6);
   EXPECT_LE(d.max_abs_color, 1);
-  // The comparison sees the BA's corrections: the same frames at the odometry poses differ.
   EXPECT_GT(run.against_odometry_poses.max_abs_tsdf, 1e-3);
+}
+
+TEST(PipelineFinalMap, WeightedEqualsTheFusionOfEveryFrameAtItsFinalPose) {
+  test::TempDir dir;
+  test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
+  ExpectTheMapOfTheFinalPoses(RunStreet(dir.path(), "weighted", /*at_end=*/true));
 }
 
 // RFusion solves each frame's band in the same order in the refresh as in a fresh fusion.
 TEST(PipelineFinalMap, RFusionEqualsTheFusionOfEveryFrameAtItsFinalPose) {
   test::TempDir dir;
   test::WriteSyntheticStreet(dir.path(), 45, /*write_mesh=*/false);
-  const FinalMapRun run = RunStreet(dir.path(), "rfusion", /*at_end=*/true);
-  EXPECT_EQ(run.counters.refreshes, 1u);
-  EXPECT_EQ(run.difference.max_shift_voxels, 0.0);
-  const mapping::GridDifference& d = run.against_final_poses;
-  EXPECT_GT(d.common_voxels, 5'000u);
-  EXPECT_EQ(d.only_in_a, 0u);
-  EXPECT_EQ(d.only_in_b, 0u);
-  EXPECT_LE(d.max_abs_tsdf, 1e-6);
-  EXPECT_LE(d.max_rel_weight, 1e-6);
-  EXPECT_GT(run.against_odometry_poses.max_abs_tsdf, 1e-3);
+  ExpectTheMapOfTheFinalPoses(RunStreet(dir.path(), "rfusion", /*at_end=*/true));
 }
 
 TEST(PipelineFinalMap, WithoutTheFinalRefreshTheRunSaysHowFarTheMapIsFromItsTrajectory) {
