@@ -27,7 +27,7 @@ TSAN_BUILD_DIR ?= build-tsan
 TSAN_TARGETS ?= dg_app_tests dg_optimization_tests dualgrid
 # ctest -R regex: every test that starts threads (docs/reliability.md "Sanitizer builds"). A new
 # test that starts std::threads or a Pipeline belongs here.
-TSAN_CTEST_REGEX ?= ^(BoundedQueue|Pipeline|RunCliRealData)\.|^RunCli\.(SyntheticRoom|Sigint)|^KeyframeStoreTest\.Concurrent|^OptimizationBa\.AbortFlag
+TSAN_CTEST_REGEX ?= ^(BoundedQueue|Pipeline|PipelineFinalMap|RunCliRealData)\.|^RunCli\.(SyntheticRoom|Sigint)|^KeyframeStoreTest\.Concurrent|^OptimizationBa\.AbortFlag
 # ctest -E regex of threaded tests left out (none here; CI leaves out the slow CLI runs whose
 # threads the in-process tests cover, .ci/run).
 TSAN_CTEST_EXCLUDE ?=
