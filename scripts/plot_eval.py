@@ -82,6 +82,20 @@ def read_tum(path):
     return np.array([[float(v) for v in r[1:4]] for r in rows]).reshape(-1, 3)
 
 
+def rigid_fit(a, b):
+    """R, t with b ~ R a + t in the least-squares sense (Kabsch)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    sign = np.sign(np.linalg.det(vt.T @ u.T))
+    r = vt.T @ np.diag([1.0, 1.0, sign]) @ u.T
+    return r, cb - r @ ca
+
+
+def apply_rigid(rt, points):
+    r, t = rt
+    return points @ r.T + t
+
+
 def run(d):
     """dualgrid run: the corrected and the odometry trajectory (or, when --eval wrote
     eval_traj/traj_pairs.csv, the ground truth and the aligned estimate), top view ->
@@ -94,9 +108,15 @@ def run(d):
     if os.path.exists(pairs):
         p = np.genfromtxt(pairs, delimiter=",", names=True)
         gt = np.stack([p["gt_x"], p["gt_y"], p["gt_z"]], axis=1)
-        # In the ground truth's frame: the aligned estimate; the odometry is in another frame.
-        est = np.stack([p["est_x"], p["est_y"], p["est_z"]], axis=1)
-        vo = None
+        # In the ground truth's frame: the aligned estimate, and the odometry moved by the same
+        # rigid alignment (both start in the first camera's frame), so the plot shows the drift
+        # that the correction removed.
+        aligned = np.stack([p["est_x"], p["est_y"], p["est_z"]], axis=1)
+        if vo is not None and len(vo) == len(est) == len(aligned):
+            vo = apply_rigid(rigid_fit(est, aligned), vo)
+        else:
+            vo = None
+        est = aligned
     ref = gt if gt is not None else est
     axes = np.argsort(-np.ptp(ref, axis=0))[:2]
     names = "xyz"
