@@ -64,21 +64,34 @@ TEST(DenseStereo, MiddleburyConesBad2) {
   EXPECT_GT(nonocc.density, 0.80);
 }
 
-TEST(DenseStereo, PlaneOfKnownDisparityAndDepth) {
+// A fronto-parallel textured plane seen by a 300x200 rig (f 400 px, B 0.1 m): left(u) = base(u),
+// right(u) = base(u + shift_px), so the point at left column u is at right column u - shift_px.
+struct TexturedPlane {
+  cv::Mat left, right;
+  StereoRig rig;
+};
+TexturedPlane MakeTexturedPlane(int shift_px) {
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> grey(0, 255);
-  cv::Mat base(200, 320, CV_8UC1);
+  cv::Mat base(200, 300 + shift_px, CV_8UC1);
   for (int v = 0; v < base.rows; ++v)
     for (int u = 0; u < base.cols; ++u) base.at<unsigned char>(v, u) = grey(rng);
   cv::GaussianBlur(base, base, cv::Size(3, 3), 0.7);
+  TexturedPlane p;
+  p.left = base(cv::Rect(0, 0, 300, 200)).clone();
+  p.right = base(cv::Rect(shift_px, 0, 300, 200)).clone();
+  p.rig.left = {400, 400, 150, 100, 300, 200};
+  p.rig.right = p.rig.left;
+  p.rig.baseline_m = 0.1;
+  return p;
+}
+
+TEST(DenseStereo, PlaneOfKnownDisparityAndDepth) {
   const int d = 20;
-  // left(u) = base(u), right(u) = base(u + d): the point at left column u is at right u - d.
-  const cv::Mat left = base(cv::Rect(0, 0, 300, 200)).clone();
-  const cv::Mat right = base(cv::Rect(d, 0, 300, 200)).clone();
-  StereoRig rig;
-  rig.left = {400, 400, 150, 100, 300, 200};
-  rig.right = rig.left;
-  rig.baseline_m = 0.1;
+  const TexturedPlane plane = MakeTexturedPlane(d);
+  const cv::Mat& left = plane.left;
+  const cv::Mat& right = plane.right;
+  const StereoRig& rig = plane.rig;
   for (int downscale : {1, 2}) {
     DenseStereoOptions o;
     o.max_disparity_px = 48;
@@ -100,19 +113,11 @@ TEST(DenseStereo, PlaneOfKnownDisparityAndDepth) {
 // A right image shifted by one more pixel measures every disparity 1 px too large: the depth of
 // the plane is 5 % short until disparity_offset_px takes the pixel off.
 TEST(DenseStereo, DisparityOffsetCorrectsAShiftedRightImage) {
-  std::mt19937 rng(5);
-  std::uniform_int_distribution<int> grey(0, 255);
-  cv::Mat base(200, 330, CV_8UC1);
-  for (int v = 0; v < base.rows; ++v)
-    for (int u = 0; u < base.cols; ++u) base.at<unsigned char>(v, u) = grey(rng);
-  cv::GaussianBlur(base, base, cv::Size(3, 3), 0.7);
   const int d = 20;
-  const cv::Mat left = base(cv::Rect(0, 0, 300, 200)).clone();
-  const cv::Mat right = base(cv::Rect(d + 1, 0, 300, 200)).clone();
-  StereoRig rig;
-  rig.left = {400, 400, 150, 100, 300, 200};
-  rig.right = rig.left;
-  rig.baseline_m = 0.1;
+  const TexturedPlane plane = MakeTexturedPlane(d + 1);
+  const cv::Mat& left = plane.left;
+  const cv::Mat& right = plane.right;
+  const StereoRig& rig = plane.rig;
   auto median_depth = [&](double offset_px) {
     DenseStereoOptions o;
     o.max_disparity_px = 48;
