@@ -317,6 +317,7 @@ struct Pipeline::State {
   std::shared_ptr<mapping::TsdfGrid> primary;  ///< mapping thread (the only writer)
   std::size_t landmarks = 0;                   ///< BA thread
   std::size_t landmarks_culled = 0;            ///< BA thread
+  std::size_t observations_not_held = 0;       ///< BA thread
   bool interrupted = false;                    ///< loader thread
   /// refresh.incremental_verify: each incremental build against the full rebuild (refresh thread).
   std::vector<mapping::GridDifference> incremental_checks;
@@ -765,8 +766,8 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       } else if (reference.valid()) {
         T_ref_c = T_o_k.at(reference.value()).inverse() * t.T_o_c;
         // Without BA the map pose is the odometry pose, taken as it is (as in the trajectory).
-        if (s.use_store) T_w_c = T_w_k(reference) * T_ref_c;
         if (s.use_store) {
+          T_w_c = T_w_k(reference) * T_ref_c;
           const Pose T_ref_o = T_o_k.at(reference.value()).inverse();
           for (const tracking::NewLandmark& l : t.tracking.new_landmarks) {
             pending_landmarks.push_back({l.id, reference, T_ref_o * l.p_w});
@@ -1211,6 +1212,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
       if (do_global) ReleaseFreeHeap();
     }
     s.landmarks = landmarks.size();
+    s.observations_not_held = landmarks.dropped_observations();
     const BaLandmarks::TrackStats t = landmarks.Tracks(s.landmarks_culled);
     if (t.landmarks > 0) {
       // Track lengths (keyframes observing each landmark, culled ones had one) and the stereo
@@ -1589,6 +1591,7 @@ PipelineResult Pipeline::Run(const std::atomic<bool>* stop,
                             o.integrator_options.max_depth_m, o.grid.voxel_size_m);
   r.landmarks = s.landmarks;
   r.landmarks_culled = s.landmarks_culled;
+  r.observations_not_held = s.observations_not_held;
   r.interrupted = s.interrupted;
   r.resumed_at_frame = s.resume ? s.resume->next_index : 0;
   r.wall_s = std::chrono::duration<double>(Clock::now() - start).count();

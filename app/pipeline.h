@@ -256,6 +256,8 @@ struct PipelineResult {
   std::size_t landmarks = 0;  ///< in the BA thread's state at the end
   /// Landmarks dropped by ba.cull_single_view_landmarks (this process; a resumed run starts at 0).
   std::size_t landmarks_culled = 0;
+  /// Keyframe observations the BA dropped because it never learnt their landmark (this process).
+  std::size_t observations_not_held = 0;
   bool interrupted = false;  ///< stopped by the stop flag before the end of the data
   /// Frames read before the checkpoint this run resumed from (0: not resumed); counters include
   /// them, stage times do not.

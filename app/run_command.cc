@@ -437,6 +437,7 @@ int RunRun(const RunArgs& args) {
   }
   report["landmarks"] = result.landmarks;
   report["landmarks_culled"] = result.landmarks_culled;
+  report["observations_not_held"] = result.observations_not_held;
   report["interrupted"] = result.interrupted;
   report["resumed_at_frame"] = result.resumed_at_frame;
   report["checkpoints"] = c.checkpoints;

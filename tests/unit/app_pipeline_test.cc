@@ -304,6 +304,32 @@ TEST(Pipeline, StereoStreetWithBundleAdjustmentAndRefresh) {
   EXPECT_LT(sr.accuracy.mean_m, 0.08);
 }
 
+// tracker.landmarks_every_frame: the landmarks the tracker creates between keyframes reach the BA
+// with the first keyframe that observes them, so the keyframes' observations of them are held
+// (a BA that never learnt them drops a large share of every keyframe's observations).
+TEST(Pipeline, LandmarksCreatedBetweenKeyframesReachTheBa) {
+  test::TempDir dir;
+  MakeStreet(dir.path());
+  const auto reader = OpenDataset(dir.path());
+  PipelineOptions o = StreetOptions(dir.path());
+  o.tracker.landmarks_every_frame = true;
+  o.tracker.keyframe.max_translation_depth_ratio = 0.0;  // keyframes apart: frames between
+  Pipeline system(o, *reader);
+  const PipelineResult r = system.Run();
+  const PipelineCounters& c = r.counters;
+  std::size_t observations = 0;
+  for (const KeyframeId id : system.store()->Ids()) {
+    observations += system.store()->Info(id).observations.size();
+  }
+  std::printf("[ every frame ] %zu keyframes of %zu frames, %zu observations, %zu not held\n",
+              c.keyframes, c.frames_read, observations, r.observations_not_held);
+  EXPECT_LT(2 * c.keyframes, c.frames_read);
+  EXPECT_GT(observations, 1000u);
+  EXPECT_LT(r.observations_not_held, observations / 50);
+  EXPECT_EQ(c.frames_in_final_grid, c.frames_read);
+  EXPECT_LT(ErrorsAgainstGt(*reader, r.trajectory).ate_rmse_m, 0.25);
+}
+
 // VO + BA + refresh resumed from a checkpoint: the tracker, the BA landmarks and the keyframe
 // store continue, every frame ends in the final grid, and the trajectory is as good as one run.
 TEST(Pipeline, StereoStreetResumesFromACheckpoint) {
