@@ -178,7 +178,7 @@ struct RefreshedGrid {
   std::size_t replayed = 0;  ///< frames added to the store after the build started
   bool incremental = false;  ///< built from the previous refresh's grid (refresh.incremental)
   std::size_t reintegrated = 0, kept = 0;  ///< incremental: frames moved / kept
-  std::vector<FusedAs> frames;  ///< by store sequence, [0, fused_frames)
+  std::vector<FusedAs> frames;             ///< by store sequence, [0, fused_frames)
 };
 
 /// The pose uncertainty passed to the integrators with pose_aware_weights (ALGORITHMS.md §13):
@@ -200,8 +200,8 @@ double ShiftM(const Pose& a, const Pose& b, double lever_m) {
   // Equal poses are exactly zero (the angle of a^-1 b is rounding noise then): "differs" at the
   // end of a run means "is not the same pose".
   if (a.matrix() == b.matrix()) return 0.0;
-  const double shift = (b.translation() - a.translation()).norm() +
-                       RotationAngleRad(a.inverse() * b) * lever_m;
+  const double shift =
+      (b.translation() - a.translation()).norm() + RotationAngleRad(a.inverse() * b) * lever_m;
   return std::isfinite(shift) ? shift : std::numeric_limits<double>::infinity();
 }
 
@@ -300,8 +300,8 @@ struct Pipeline::State {
   /// refresh is on: every stored frame, fused or not); replaced by the refreshed grid's own at a
   /// swap. Written by the mapping thread only; the refresh thread reads it to decide a refresh.
   std::vector<FusedAs> grid_frames;
-  bool refresh_done = false;                   ///< the refresh thread has exited (under slot_mutex)
-  bool ba_done = false;                        ///< the BA thread has exited (under slot_mutex)
+  bool refresh_done = false;  ///< the refresh thread has exited (under slot_mutex)
+  bool ba_done = false;       ///< the BA thread has exited (under slot_mutex)
 
   // Progress (any thread reads).
   std::atomic<std::size_t> frames_read{0}, frames_fused{0}, keyframes{0}, voxels{0};

@@ -235,7 +235,7 @@ struct PipelineCounters {
 /// fused with and its pose in PipelineResult::trajectory. Zero when the map is the map of the
 /// final poses.
 struct MapPoseDifference {
-  std::size_t frames = 0;         ///< frames in the final grid that were compared
+  std::size_t frames = 0;  ///< frames in the final grid that were compared
   double max_translation_m = 0.0;
   double max_rotation_deg = 0.0;
   double max_shift_voxels = 0.0;  ///< the refresh trigger's measure of the largest difference

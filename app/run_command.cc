@@ -6,8 +6,8 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cmath>
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
@@ -570,14 +570,13 @@ int RunRun(const RunArgs& args) {
     std::printf(
         "run: note: the map holds %zu frames at poses up to %.3f m / %.2f deg (%.2f voxels) from "
         "the final trajectory (%s)\n",
-        pose_difference.frames, pose_difference.max_translation_m,
-        pose_difference.max_rotation_deg, pose_difference.max_shift_voxels,
+        pose_difference.frames, pose_difference.max_translation_m, pose_difference.max_rotation_deg,
+        pose_difference.max_shift_voxels,
         !ro.enabled  ? "refresh.enabled is false"
         : !ro.at_end ? "refresh.at_end is false"
                      : "the final refresh did not cover them");
   } else if (pose_difference.frames > 0) {
-    std::printf("run: the map holds its %zu frames at their final poses\n",
-                pose_difference.frames);
+    std::printf("run: the map holds its %zu frames at their final poses\n", pose_difference.frames);
   }
   if (!eval_line.empty()) std::printf("run: eval: %s\n", eval_line.c_str());
   std::printf(

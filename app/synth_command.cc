@@ -9,7 +9,9 @@ namespace dg::cli {
 void AddSynthCommand(CLI::App* app, SynthArgs* args) {
   CLI::App* sub = app->add_subcommand(
       "synth", "Render a synthetic sequence with ground truth (room | street); docs/synthetic.md");
-  sub->add_option("--scene", args->scene, "Scene: room (ICL-NUIM-like) | street (KITTI-like) | highway (KITTI-01-like, far structures)")
+  sub->add_option("--scene", args->scene,
+                  "Scene: room (ICL-NUIM-like) | street (KITTI-like) | highway (KITTI-01-like, far "
+                  "structures)")
       ->capture_default_str();
   sub->add_option("--frames", args->frames, "Number of frames")->capture_default_str();
   sub->add_option("--trajectory", args->trajectory,

@@ -538,17 +538,17 @@ Scene BuildHighway(const std::vector<Eigen::Vector3d>& ground_path, std::uint32_
         const Eigen::Vector3d half(5.0 + 12.0 * uni(rng), 4.0 + 8.0 * uni(rng),
                                    0.5 * (5.0 + 20.0 * uni(rng)) + 1.0);
         if (index.DistanceToRectangle(c, yaw, half.head<2>(), w) < w + 5.0) continue;
-        Primitive building = Primitive::Box(Placed(c.x(), c.y(), p.z() + half.z() - 1.0, yaw),
-                                            half, 0);
+        Primitive building =
+            Primitive::Box(Placed(c.x(), c.y(), p.z() + half.z() - 1.0, yaw), half, 0);
         building.mesh_faces = 0x3F & ~(1u << 4);  // the buried base is never seen
         scene.Add(building, mat.Make(1.2));
       } else {
         const double crown = 2.0 + 3.0 * uni(rng);
         const double trunk = 2.0 + 3.0 * uni(rng);
         if (index.DistanceToRectangle(c, 0.0, Eigen::Vector2d(crown, crown), w) < w + 5.0) continue;
-        scene.Add(Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 0.5 * trunk), 0.3, 0.5 * trunk,
-                                      0),
-                  mat.Make(0.1));
+        scene.Add(
+            Primitive::Cylinder(Placed(c.x(), c.y(), p.z() + 0.5 * trunk), 0.3, 0.5 * trunk, 0),
+            mat.Make(0.1));
         scene.Add(Primitive::Sphere(Eigen::Vector3d(c.x(), c.y(), p.z() + trunk + crown), crown, 0),
                   mat.Make(0.8));
       }

@@ -490,8 +490,8 @@ TEST(SynthHighway, MostCornersAreFarAndTheRoadIsFree) {
   for (std::size_t frame : {20u, 60u, 100u}) {
     const double far = median_corner_depth(highway, frame);
     const double near = median_corner_depth(street, frame);
-    std::printf("[ frame %zu ] median ORB corner depth: highway %.1f m, street %.1f m\n", frame, far,
-                near);
+    std::printf("[ frame %zu ] median ORB corner depth: highway %.1f m, street %.1f m\n", frame,
+                far, near);
     EXPECT_GT(far, 40.0);
     EXPECT_GT(far, 3.0 * near);
   }
